@@ -1,0 +1,95 @@
+"""Shared pieces of the subcommands: options, loading inputs, printing tables and JSON."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..params import PAPER_ROBOT_FILE, DeltaParams, load_params
+
+__all__ = ["add_robot_option", "add_json_option", "load_robot", "print_json", "format_table", "to_jsonable"]
+
+
+def add_robot_option(parser: argparse.ArgumentParser) -> None:
+    """``--robot FILE``: the robot TOML file (default: the paper's robot)."""
+    parser.add_argument(
+        "--robot", metavar="FILE", type=Path, default=None,
+        help=f"robot parameters (TOML, [robot] table); default {PAPER_ROBOT_FILE.name}",
+    )
+
+
+def add_json_option(parser: argparse.ArgumentParser) -> None:
+    """``--json``: one JSON object on stdout instead of tables."""
+    parser.add_argument("--json", action="store_true", help="print one JSON object for machines")
+
+
+def load_robot(path: Path | None) -> tuple[DeltaParams, Path]:
+    """The robot of ``--robot`` (or the paper's), and the file it came from."""
+    src = path if path is not None else PAPER_ROBOT_FILE
+    return load_params(src), src
+
+
+def to_jsonable(obj: Any) -> Any:
+    """Convert numpy arrays and scalars (recursively) to JSON-compatible values."""
+    if isinstance(obj, dict):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return to_jsonable(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.bool_,)):
+        return bool(obj)
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def print_json(obj: Any) -> None:
+    """Print ``obj`` as one indented JSON object on stdout."""
+    json.dump(to_jsonable(obj), sys.stdout, indent=2)
+    sys.stdout.write("\n")
+
+
+def format_table(headers: Sequence[str], rows: Iterable[Sequence[Any]], *, title: str | None = None) -> str:
+    """A plain-text table with aligned columns (numbers right-aligned)."""
+    cells = [[_cell(v) for v in row] for row in rows]
+    widths = [len(h) for h in headers]
+    for row in cells:
+        for k, c in enumerate(row):
+            widths[k] = max(widths[k], len(c))
+    lines = []
+    if title:
+        lines.append(title)
+    lines.append("  ".join(h.ljust(widths[k]) for k, h in enumerate(headers)).rstrip())
+    lines.append("  ".join("-" * w for w in widths))
+    for row in cells:
+        lines.append("  ".join(c.rjust(widths[k]) if _numeric(c) else c.ljust(widths[k]) for k, c in enumerate(row)).rstrip())
+    return "\n".join(lines)
+
+
+def _cell(v: Any) -> str:
+    if isinstance(v, (bool, np.bool_)):
+        return "yes" if v else "no"
+    if isinstance(v, (float, np.floating)):
+        return f"{float(v):.6g}"
+    return str(v)
+
+
+def _numeric(c: str) -> bool:
+    try:
+        float(c)
+    except ValueError:
+        return False
+    return True

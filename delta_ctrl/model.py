@@ -1,0 +1,496 @@
+"""The exact symbolic model of the Delta robot, in CasADi (paper, section 4 and eq. (1)).
+
+Kinematics (conventions of DESIGN.md §3): arm i lies at azimuth phi_i = 0, 120, 240 deg
+with unit vector u_i; q_i is the angle of upper arm i below the horizontal; the elbow
+is at ``(R + L_A cos q_i) u_i - L_A sin q_i e_z`` and forearm i ends at ``x + r u_i``.
+With the sphere centres ``c_i(q_i) = elbow_i - r u_i`` the loop-closure constraints are
+``||x - c_i(q_i)|| = L_B``, i = 1, 2, 3.
+
+- Forward kinematics: the intersection of the three spheres, in closed form
+  (trilateration), keeping the solution below the elbows.
+- Inverse kinematics, per arm: ``a cos q + z sin q = k`` with ``a = R - r - x.u_i`` and
+  ``k = (L_B^2 - L_A^2 - a^2 - (x.v_i)^2 - z^2) / (2 L_A)``, solved on the elbow-out branch
+  ``q = atan2(z, a) + acos(k / sqrt(a^2 + z^2))``.
+- Velocity relation ``A xdot = B qdot`` with rows ``A_i = (x - c_i)^T`` and
+  ``B = diag((x - c_i) . c_i'(q_i))``; ``det A = 0`` is the parallel singularity,
+  ``B_ii = 0`` the serial singularity of arm i. J = dx/dq (= A^-1 B) and Jdot are
+  obtained by algorithmic differentiation of the closed-form forward kinematics.
+
+Dynamics, Codourey's lumped-mass form (the paper's ref. [13]; DESIGN.md §4), written as
+the paper's eq. (1) without disturbance, ``M(q) qdd + C(q, qd) qd + G(q) = tau``:
+
+- ``M(q) = I_b 1 + m_nt J^T J``,
+- ``C(q, qd) = m_nt J^T Jdot`` (so that ``Mdot - 2C`` is skew-symmetric, property P3),
+- ``G(q) = dV/dq``, V the potential energy of the upper arms (uniform rods), the
+  elbow masses (with their share of the forearms) and the travelling mass.
+
+Everything is built once per parameter set as ``casadi.Function`` objects
+(:attr:`DeltaModel.functions`), with numpy wrappers that refuse unreachable and
+near-singular points (:class:`~delta_ctrl.errors.WorkspaceError`, never a NaN) and a
+batched path (:meth:`DeltaModel.batch`) through ``Function.map``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+import casadi as ca
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import WorkspaceError
+from .params import DeltaParams
+
+__all__ = ["DeltaModel", "ModelFunctions", "ARM_AZIMUTHS", "HOME_POSITION"]
+
+#: Azimuths phi_i of the three arms [rad].
+ARM_AZIMUTHS: tuple[float, float, float] = (0.0, 2.0 * math.pi / 3.0, 4.0 * math.pi / 3.0)
+
+#: The home position of the plate [m] (DESIGN.md, the ``model`` command).
+HOME_POSITION: tuple[float, float, float] = (0.0, 0.0, -0.40)
+
+#: Default lower limit of the normalised kinematic conditioning measures.
+DEFAULT_SINGULARITY_TOLERANCE = 1e-2
+
+
+@dataclass(frozen=True)
+class ModelFunctions:
+    """The model's ``casadi.Function`` objects (SX, built once per parameter set).
+
+    Inputs and outputs are column vectors of length 3 and 3x3 matrices. They evaluate
+    without any check: outside the workspace they return NaN. Use them to build
+    larger expressions (bounds, trajectory optimisation, simulation, C export); use the
+    numpy wrappers of :class:`DeltaModel` for checked evaluation.
+    """
+
+    fk: ca.Function
+    """x = fk(q): closed-form forward kinematics."""
+    ik: ca.Function
+    """q = ik(x): closed-form inverse kinematics, elbow-out branch."""
+    jacobian: ca.Function
+    """J = jacobian(q) = dx/dq."""
+    jacobian_dot: ca.Function
+    """Jdot = jacobian_dot(q, qd) = d/dt J along qd."""
+    mass_matrix: ca.Function
+    """M = mass_matrix(q) = I_b 1 + m_nt J^T J."""
+    coriolis_matrix: ca.Function
+    """C = coriolis_matrix(q, qd) = m_nt J^T Jdot."""
+    gravity: ca.Function
+    """G = gravity(q) = dV/dq."""
+    potential_energy: ca.Function
+    """V = potential_energy(q) [J], zero with the arms horizontal and the plate at z = 0."""
+    kinetic_energy: ca.Function
+    """T = kinetic_energy(q, qd) = qd^T M qd / 2 [J]."""
+    inverse_dynamics: ca.Function
+    """tau = inverse_dynamics(q, qd, qdd) = M qdd + C qd + G."""
+    forward_dynamics: ca.Function
+    """qdd = forward_dynamics(q, qd, tau) = M^-1 (tau - C qd - G)."""
+    conditioning: ca.Function
+    """(disc, kappa_A, kappa_B) = conditioning(q): see :meth:`DeltaModel.conditioning`."""
+    ik_conditioning: ca.Function
+    """(ratio, side) = ik_conditioning(x): per-arm |k|/sqrt(a^2+z^2), and the side of x."""
+
+
+def _arm_vectors() -> tuple[list[ca.DM], list[ca.DM]]:
+    u = [ca.DM([math.cos(p), math.sin(p), 0.0]) for p in ARM_AZIMUTHS]
+    v = [ca.DM([-math.sin(p), math.cos(p), 0.0]) for p in ARM_AZIMUTHS]
+    return u, v
+
+
+class DeltaModel:
+    """The symbolic and numeric model of one Delta robot.
+
+    Parameters
+    ----------
+    params : DeltaParams, optional
+        The robot; :meth:`DeltaParams.paper` when omitted.
+    singularity_tolerance : float, optional
+        Lower limit of the normalised conditioning measures ``|det A| / L_B^3`` and
+        ``|B_ii| / (L_A L_B)`` (both in [0, 1]: 1 is best, 0 singular) below which the
+        numpy wrappers raise :class:`WorkspaceError`. Default 1e-2, i.e. a Jacobian
+        at most about a hundred times worse conditioned than at its best.
+
+    Notes
+    -----
+    The numpy wrappers take and return arrays of shape (3,) and (3, 3). The batched
+    path, :meth:`batch`, takes arrays of shape (N, 3) and returns (N, 3) or (N, 3, 3).
+    """
+
+    def __init__(
+        self,
+        params: DeltaParams | None = None,
+        *,
+        singularity_tolerance: float = DEFAULT_SINGULARITY_TOLERANCE,
+    ) -> None:
+        self.params = params if params is not None else DeltaParams.paper()
+        if not 0.0 < singularity_tolerance < 1.0:
+            raise ValueError(f"singularity_tolerance must be in (0, 1), got {singularity_tolerance!r}")
+        self.singularity_tolerance = float(singularity_tolerance)
+        self.functions = self._build()
+        self._mapped: dict[tuple[str, int], ca.Function] = {}
+
+    # ------------------------------------------------------------------ building
+    def _build(self) -> ModelFunctions:
+        p = self.params
+        R, r, la, lb = p.base_radius, p.platform_radius, p.upper_arm_length, p.forearm_length
+        g = p.gravity
+        u, v = _arm_vectors()
+        ez_base = ca.DM([0.0, 0.0, 1.0])
+
+        q = ca.SX.sym("q", 3)
+        qd = ca.SX.sym("qd", 3)
+        qdd = ca.SX.sym("qdd", 3)
+        tau = ca.SX.sym("tau", 3)
+        x = ca.SX.sym("x", 3)
+
+        def centre(i: int, qi: ca.SX) -> ca.SX:
+            return (R - r + la * ca.cos(qi)) * u[i] - la * ca.sin(qi) * ez_base
+
+        c = [centre(i, q[i]) for i in range(3)]
+
+        # Forward kinematics: trilateration of three spheres of equal radius L_B.
+        d_vec = c[1] - c[0]
+        d = ca.norm_2(d_vec)
+        ex = d_vec / d
+        w = c[2] - c[0]
+        i_w = ca.dot(ex, w)
+        ey_raw = w - i_w * ex
+        j_w = ca.norm_2(ey_raw)
+        ey = ey_raw / j_w
+        ez = ca.cross(ex, ey)
+        X = d / 2.0
+        Y = (i_w * i_w + j_w * j_w - 2.0 * i_w * X) / (2.0 * j_w)
+        disc = lb * lb - X * X - Y * Y
+        x_fk = c[0] + X * ex + Y * ey - ca.sqrt(disc) * ez  # below the elbows
+
+        # Velocity relation A xdot = B qdot, evaluated at x = fk(q).
+        rows = [x_fk - c[i] for i in range(3)]
+        A = ca.horzcat(*rows).T
+        dc = [ca.jacobian(c[i], q[i]) for i in range(3)]
+        b_diag = ca.vertcat(*[ca.dot(rows[i], dc[i]) for i in range(3)])
+        kappa_a = ca.fabs(ca.det(A)) / lb**3
+        kappa_b = ca.fabs(b_diag) / (la * lb)
+
+        # Inverse kinematics per arm, elbow-out branch.
+        q_ik = []
+        ratio = []
+        for i in range(3):
+            rho = ca.dot(x, u[i])
+            perp = ca.dot(x, v[i])
+            a = R - r - rho
+            z = x[2]
+            k = (lb * lb - la * la - a * a - perp * perp - z * z) / (2.0 * la)
+            rad = ca.sqrt(a * a + z * z)
+            ratio.append(k / rad)
+            q_ik.append(ca.atan2(z, a) + ca.acos(k / rad))
+        q_ik_v = ca.vertcat(*q_ik)
+        c_ik = [centre(i, q_ik_v[i]) for i in range(3)]
+        n_ik = ca.cross(c_ik[1] - c_ik[0], c_ik[2] - c_ik[0])
+        side = ca.dot(x - c_ik[0], n_ik / ca.norm_2(n_ik)) / lb
+
+        # Differential kinematics by AD.
+        J = ca.jacobian(x_fk, q)
+        Jdot = ca.reshape(ca.jtimes(ca.vec(J), q, qd), 3, 3)
+
+        # Dynamics (Codourey's lumped-mass model).
+        m_nt = p.travelling_mass
+        I_b = p.arm_inertia
+        M = I_b * ca.SX.eye(3) + m_nt * (J.T @ J)
+        C = m_nt * (J.T @ Jdot)
+        V = 0.0
+        for i in range(3):
+            height = -la * ca.sin(q[i])
+            V += g * (p.upper_arm_mass * 0.5 * height + p.elbow_lumped_mass * height)
+        V += g * m_nt * x_fk[2]
+        G = ca.gradient(V, q)
+        T = 0.5 * ca.dot(qd, M @ qd)
+        tau_id = M @ qdd + C @ qd + G
+        qdd_fd = ca.solve(M, tau - C @ qd - G)
+
+        F = ca.Function
+        return ModelFunctions(
+            fk=F("fk", [q], [x_fk], ["q"], ["x"]),
+            ik=F("ik", [x], [q_ik_v], ["x"], ["q"]),
+            jacobian=F("jacobian", [q], [J], ["q"], ["J"]),
+            jacobian_dot=F("jacobian_dot", [q, qd], [Jdot], ["q", "qd"], ["Jdot"]),
+            mass_matrix=F("mass_matrix", [q], [M], ["q"], ["M"]),
+            coriolis_matrix=F("coriolis_matrix", [q, qd], [C], ["q", "qd"], ["C"]),
+            gravity=F("gravity", [q], [G], ["q"], ["G"]),
+            potential_energy=F("potential_energy", [q], [V], ["q"], ["V"]),
+            kinetic_energy=F("kinetic_energy", [q, qd], [T], ["q", "qd"], ["T"]),
+            inverse_dynamics=F("inverse_dynamics", [q, qd, qdd], [tau_id], ["q", "qd", "qdd"], ["tau"]),
+            forward_dynamics=F("forward_dynamics", [q, qd, tau], [qdd_fd], ["q", "qd", "tau"], ["qdd"]),
+            conditioning=F(
+                "conditioning", [q], [disc / (lb * lb), kappa_a, kappa_b],
+                ["q"], ["disc", "kappa_A", "kappa_B"],
+            ),
+            ik_conditioning=F(
+                "ik_conditioning", [x], [ca.vertcat(*ratio), side], ["x"], ["ratio", "side"]
+            ),
+        )
+
+    # ------------------------------------------------------------------ checks
+    @staticmethod
+    def _vec3(value: ArrayLike, name: str) -> NDArray[np.float64]:
+        arr = np.asarray(value, dtype=float)
+        if arr.shape != (3,):
+            raise WorkspaceError(f"{name} must have 3 entries, got shape {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise WorkspaceError(f"{name} = {_fmt(arr)} is not finite")
+        return arr
+
+    def _q_problem(
+        self, q: NDArray[np.float64], disc: float, kappa_a: float, kappa_b: NDArray[np.float64]
+    ) -> str | None:
+        """What is wrong with configuration ``q`` given its conditioning, or None."""
+        tol = self.singularity_tolerance
+        if not disc > 0.0:
+            return (
+                f"q = {_fmt(q)} rad is not reachable: the three forearm spheres do not meet "
+                f"(discriminant {disc:.3g} <= 0)"
+            )
+        if not kappa_a >= tol:
+            return (
+                f"q = {_fmt(q)} rad is at or near a parallel singularity (det A ~ 0): "
+                f"|det A|/L_B^3 = {kappa_a:.3g} < {tol:g}"
+            )
+        worst = int(np.argmin(kappa_b))
+        if not kappa_b[worst] >= tol:
+            return (
+                f"q = {_fmt(q)} rad is at or near a serial singularity of arm {worst + 1} "
+                f"(det B ~ 0): |B_{worst + 1}{worst + 1}|/(L_A L_B) = {kappa_b[worst]:.3g} < {tol:g}"
+            )
+        return None
+
+    def check_q(self, q: ArrayLike) -> NDArray[np.float64]:
+        """Validate a joint configuration; return it as an array.
+
+        Raises
+        ------
+        WorkspaceError
+            If the forearms cannot close the loop at ``q``, or ``q`` is at or near a
+            parallel (det A ~ 0) or serial (det B ~ 0) singularity.
+        """
+        qa = self._vec3(q, "q")
+        disc, ka, kb = self.functions.conditioning(qa)
+        problem = self._q_problem(qa, float(disc), float(ka), np.asarray(kb).ravel())
+        if problem:
+            raise WorkspaceError(problem)
+        return qa
+
+    @staticmethod
+    def _x_problem(x: NDArray[np.float64], ratio: NDArray[np.float64], side: float) -> str | None:
+        """What is wrong with plate position ``x`` given its IK conditioning, or None."""
+        worst = int(np.argmax(np.abs(ratio)))
+        if not abs(ratio[worst]) < 1.0:
+            return (
+                f"x = {_fmt(x)} m is not reachable: arm {worst + 1} cannot reach it "
+                f"(|k|/sqrt(a^2+z^2) = {abs(ratio[worst]):.6g} >= 1)"
+            )
+        if not side < 0.0:
+            return f"x = {_fmt(x)} m is not below the elbows (it is the upper assembly mode)"
+        return None
+
+    def conditioning(self, q: ArrayLike) -> tuple[float, float, NDArray[np.float64]]:
+        """Normalised conditioning measures of the kinematics at ``q``.
+
+        Returns
+        -------
+        disc : float
+            Discriminant of the sphere intersection over L_B^2 (> 0 where reachable).
+        kappa_A : float
+            ``|det A| / L_B^3`` in [0, 1]; 0 at a parallel singularity.
+        kappa_B : ndarray, shape (3,)
+            ``|B_ii| / (L_A L_B)`` in [0, 1]; 0 at a serial singularity of arm i.
+        """
+        qa = self._vec3(q, "q")
+        disc, ka, kb = self.functions.conditioning(qa)
+        return float(disc), float(ka), np.asarray(kb).ravel()
+
+    # ------------------------------------------------------------------ numpy wrappers
+    def fk(self, q: ArrayLike) -> NDArray[np.float64]:
+        """Forward kinematics: plate position x [m] for joint angles q [rad]."""
+        qa = self.check_q(q)
+        return _vec(self.functions.fk(qa))
+
+    def ik(self, x: ArrayLike) -> NDArray[np.float64]:
+        """Inverse kinematics (elbow-out branch): q [rad] for plate position x [m].
+
+        Raises
+        ------
+        WorkspaceError
+            If an arm cannot reach ``x``, ``x`` is above the elbows, or the resulting
+            configuration is at or near a singularity.
+        """
+        xa = self._vec3(x, "x")
+        ratio, side = self.functions.ik_conditioning(xa)
+        problem = self._x_problem(xa, np.asarray(ratio).ravel(), float(side))
+        if problem:
+            raise WorkspaceError(problem)
+        q = _vec(self.functions.ik(xa))
+        disc, ka, kb = self.functions.conditioning(q)
+        problem = self._q_problem(q, float(disc), float(ka), np.asarray(kb).ravel())
+        if problem:
+            raise WorkspaceError(f"x = {_fmt(xa)} m: {problem}")
+        return q
+
+    def jacobian(self, q: ArrayLike) -> NDArray[np.float64]:
+        """J(q) = dx/dq [m/rad], so that xdot = J qdot."""
+        return _mat(self.functions.jacobian(self.check_q(q)))
+
+    def jacobian_dot(self, q: ArrayLike, qd: ArrayLike) -> NDArray[np.float64]:
+        """Jdot(q, qd) [m/rad/s], so that xddot = J qdd + Jdot qd."""
+        return _mat(self.functions.jacobian_dot(self.check_q(q), self._vec3(qd, "qd")))
+
+    def mass_matrix(self, q: ArrayLike) -> NDArray[np.float64]:
+        """M(q) = I_b 1 + m_nt J^T J [kg m^2]."""
+        return _mat(self.functions.mass_matrix(self.check_q(q)))
+
+    def coriolis_matrix(self, q: ArrayLike, qd: ArrayLike) -> NDArray[np.float64]:
+        """C(q, qd) = m_nt J^T Jdot [kg m^2/s]."""
+        return _mat(self.functions.coriolis_matrix(self.check_q(q), self._vec3(qd, "qd")))
+
+    def gravity(self, q: ArrayLike) -> NDArray[np.float64]:
+        """G(q) = dV/dq [N m]."""
+        return _vec(self.functions.gravity(self.check_q(q)))
+
+    def inverse_dynamics(self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike) -> NDArray[np.float64]:
+        """tau = M(q) qdd + C(q, qd) qd + G(q) [N m], eq. (1) with w = 0."""
+        return _vec(
+            self.functions.inverse_dynamics(
+                self.check_q(q), self._vec3(qd, "qd"), self._vec3(qdd, "qdd")
+            )
+        )
+
+    def forward_dynamics(self, q: ArrayLike, qd: ArrayLike, tau: ArrayLike) -> NDArray[np.float64]:
+        """qdd = M(q)^-1 (tau - C(q, qd) qd - G(q)) [rad/s^2], eq. (1) with w = 0."""
+        return _vec(
+            self.functions.forward_dynamics(
+                self.check_q(q), self._vec3(qd, "qd"), self._vec3(tau, "tau")
+            )
+        )
+
+    def home(self) -> NDArray[np.float64]:
+        """Joint angles [rad] of the home position x = (0, 0, -0.40) m."""
+        return self.ik(HOME_POSITION)
+
+    # ------------------------------------------------------------------ batched path
+    def mapped(self, name: str, n: int) -> ca.Function:
+        """``self.functions.<name>`` mapped over ``n`` points, on two threads (cached)."""
+        key = (name, int(n))
+        fn = self._mapped.get(key)
+        if fn is None:
+            base: ca.Function = getattr(self.functions, name)
+            fn = base.map(int(n), "thread", _threads())
+            self._mapped[key] = fn
+        return fn
+
+    def batch(self, name: str, *args: ArrayLike, check: bool = True) -> NDArray[np.float64]:
+        """Evaluate one of :attr:`functions` at many points at once.
+
+        Parameters
+        ----------
+        name : str
+            A field of :class:`ModelFunctions`, e.g. ``"mass_matrix"``.
+        *args : array_like, shape (N, 3)
+            One row per point for each input of the function.
+        check : bool, optional
+            Validate every point first (default); the first bad point raises
+            :class:`WorkspaceError` naming its index.
+
+        Returns
+        -------
+        ndarray
+            Shape (N, 3) for vector outputs, (N, 3, 3) for matrices, (N,) for scalars.
+        """
+        arrays = [np.atleast_2d(np.asarray(a, dtype=float)) for a in args]
+        n = arrays[0].shape[0]
+        for k, a in enumerate(arrays):
+            if a.shape != (n, 3):
+                raise WorkspaceError(f"argument {k + 1} of {name} must have shape ({n}, 3), got {a.shape}")
+            bad = ~np.all(np.isfinite(a), axis=1)
+            if bad.any():
+                i = int(np.argmax(bad))
+                raise WorkspaceError(f"point {i}: argument {k + 1} = {_fmt(a[i])} is not finite")
+        if check:
+            if name == "ik":
+                self.check_x_batch(arrays[0])
+            else:
+                self.check_q_batch(arrays[0])
+        fn = self.mapped(name, n)
+        out = np.asarray(fn(*[a.T for a in arrays]))
+        rows = fn.size1_out(0)
+        if rows == 1 and out.shape[1] == n:
+            return out.ravel()
+        if out.shape[1] == n:
+            return out.T.copy()
+        cols = out.shape[1] // n
+        return out.reshape(rows, n, cols).transpose(1, 0, 2).copy()
+
+    def _q_batch_problem(self, Q: NDArray[np.float64]) -> tuple[int, str] | None:
+        n = Q.shape[0]
+        disc, ka, kb = self.mapped("conditioning", n)(Q.T)
+        disc = np.asarray(disc).ravel()
+        ka = np.asarray(ka).ravel()
+        kb = np.asarray(kb).T
+        tol = self.singularity_tolerance
+        bad = ~((disc > 0) & (ka >= tol) & np.all(kb >= tol, axis=1))
+        if not bad.any():
+            return None
+        i = int(np.argmax(bad))
+        return i, str(self._q_problem(Q[i], float(disc[i]), float(ka[i]), kb[i]))
+
+    def check_q_batch(self, Q: ArrayLike) -> None:
+        """Validate many configurations (rows of ``Q``); raise on the first bad one.
+
+        Raises
+        ------
+        WorkspaceError
+            Naming the index of the first bad row and what is wrong with it.
+        """
+        Qa = np.atleast_2d(np.asarray(Q, dtype=float))
+        found = self._q_batch_problem(Qa)
+        if found:
+            raise WorkspaceError(f"point {found[0]}: {found[1]}")
+
+    def check_x_batch(self, X: ArrayLike) -> NDArray[np.float64]:
+        """Validate many plate positions (rows of ``X``); return their joint angles.
+
+        Raises
+        ------
+        WorkspaceError
+            Naming the index of the first unreachable or near-singular row.
+        """
+        Xa = np.atleast_2d(np.asarray(X, dtype=float))
+        n = Xa.shape[0]
+        ratio, side = self.mapped("ik_conditioning", n)(Xa.T)
+        ratio = np.asarray(ratio).T
+        side = np.asarray(side).ravel()
+        bad = ~(np.all(np.abs(ratio) < 1.0, axis=1) & (side < 0))
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise WorkspaceError(f"point {i}: {self._x_problem(Xa[i], ratio[i], float(side[i]))}")
+        Q = np.asarray(self.mapped("ik", n)(Xa.T)).T.copy()
+        found = self._q_batch_problem(Q)
+        if found:
+            i, problem = found
+            raise WorkspaceError(f"point {i}: x = {_fmt(Xa[i])} m: {problem}")
+        return Q
+
+
+def _threads() -> int:
+    import os
+
+    return max(1, min(2, os.cpu_count() or 1))
+
+
+def _vec(dm: ca.DM) -> NDArray[np.float64]:
+    return np.asarray(dm, dtype=float).ravel()
+
+
+def _mat(dm: ca.DM) -> NDArray[np.float64]:
+    return np.asarray(dm, dtype=float)
+
+
+def _fmt(a: NDArray[np.float64]) -> str:
+    return "(" + ", ".join(f"{v:.6g}" for v in np.asarray(a).ravel()) + ")"

@@ -1,0 +1,171 @@
+"""Robot parameters: geometry and lumped masses of the Delta robot (paper, Table 1).
+
+The paper's Table 1 gives the arm lengths and the masses; DESIGN.md §5 records how it
+is read (the two length labels swapped) and the values the paper does not give (base
+and plate radii, rotor inertia, peak torque). ``delta_ctrl/configs/paper_robot.toml``
+holds every value with its source beside it.
+
+The lumped masses and inertia of Codourey's model (the paper's ref. [13]) derived here
+are used by :mod:`delta_ctrl.model`:
+
+- ``m_nt = m_plate + m_payload + 3 (1 - share) m_forearm`` (travelling mass),
+- ``I_b = L_A^2 (m_upper / 3 + m_elbow + share m_forearm) + I_motor r_g^2``
+  (joint-side inertia of one arm about its motor axis).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+from .config import check_finite, check_positive, load_dataclass
+from .errors import ConfigError
+
+__all__ = ["DeltaParams", "load_params", "PAPER_ROBOT_FILE"]
+
+#: The shipped robot file with the paper's values and their sources.
+PAPER_ROBOT_FILE: Path = Path(str(resources.files("delta_ctrl") / "configs" / "paper_robot.toml"))
+
+_UNITS = {
+    "base_radius": "m",
+    "platform_radius": "m",
+    "upper_arm_length": "m",
+    "forearm_length": "m",
+    "plate_mass": "kg",
+    "upper_arm_mass": "kg",
+    "forearm_mass": "kg",
+    "elbow_mass": "kg",
+    "motor_inertia": "kg m^2",
+    "gear_ratio": "-",
+    "payload_mass": "kg",
+    "gravity": "m/s^2",
+    "forearm_elbow_share": "-",
+    "torque_limit": "N m",
+}
+
+
+@dataclass(frozen=True)
+class DeltaParams:
+    """Geometric and inertial parameters of a Delta robot (SI units).
+
+    Every field is validated on construction: lengths, masses (but the payload),
+    inertia, gear ratio, gravity and torque limit must be finite and > 0; the payload
+    finite and >= 0; the forearm share in [0, 1]. A violation raises
+    :class:`~delta_ctrl.errors.ConfigError` naming the field and the value.
+    """
+
+    base_radius: float
+    """R [m]: distance from the base centre to each motor axis."""
+    platform_radius: float
+    """r [m]: distance from the plate centre to each forearm's lower joint."""
+    upper_arm_length: float
+    """L_A [m]: motor axis to elbow."""
+    forearm_length: float
+    """L_B [m]: elbow to the plate joint (the parallelogram's long side)."""
+    plate_mass: float
+    """m_n [kg]: travelling plate."""
+    upper_arm_mass: float
+    """m_br [kg]: one upper arm, taken as a uniform rod about the motor axis."""
+    forearm_mass: float
+    """m_fb [kg]: one forearm (its parallelogram pair), split between elbow and plate."""
+    elbow_mass: float
+    """m_c [kg]: the lumped mass at one elbow."""
+    motor_inertia: float
+    """I_m [kg m^2]: motor rotor inertia, motor side."""
+    gear_ratio: float
+    """r_g [-]: belt reduction; joint-side inertia is I_m r_g^2."""
+    payload_mass: float = 0.0
+    """m_p [kg]: payload carried by the plate (>= 0)."""
+    gravity: float = 9.81
+    """g [m/s^2]: gravitational acceleration, along -z."""
+    forearm_elbow_share: float = 2.0 / 3.0
+    """share [-]: fraction of each forearm's mass lumped at the elbow, in [0, 1]."""
+    torque_limit: float = 3.5
+    """tau_max [N m]: peak joint-side torque of each actuator."""
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ConfigError(f"'{f.name}' must be a number, got {value!r}")
+            check_finite(f.name, value)
+        for name in _UNITS:
+            if name in ("payload_mass", "forearm_elbow_share"):
+                continue
+            check_positive(name, getattr(self, name), unit=_UNITS[name])
+        if self.payload_mass < 0:
+            raise ConfigError(f"'payload_mass' must be >= 0, got {self.payload_mass!r} kg")
+        if not 0.0 <= self.forearm_elbow_share <= 1.0:
+            raise ConfigError(
+                f"'forearm_elbow_share' must be in [0, 1], got {self.forearm_elbow_share!r}"
+            )
+
+    @classmethod
+    def paper(cls) -> "DeltaParams":
+        """The paper's robot (Table 1 read as in DESIGN.md §5), from the shipped file."""
+        return load_params(PAPER_ROBOT_FILE)
+
+    @staticmethod
+    def unit(name: str) -> str:
+        """The SI unit of field ``name``."""
+        return _UNITS[name]
+
+    @property
+    def travelling_mass(self) -> float:
+        """m_nt [kg]: plate, payload and the plate's share of the three forearms."""
+        return (
+            self.plate_mass
+            + self.payload_mass
+            + 3.0 * (1.0 - self.forearm_elbow_share) * self.forearm_mass
+        )
+
+    @property
+    def arm_inertia(self) -> float:
+        """I_b [kg m^2]: joint-side inertia of one arm about its motor axis."""
+        la = self.upper_arm_length
+        lumped = self.upper_arm_mass / 3.0 + self.elbow_mass + self.forearm_elbow_share * self.forearm_mass
+        return la * la * lumped + self.motor_inertia * self.gear_ratio**2
+
+    @property
+    def elbow_lumped_mass(self) -> float:
+        """[kg]: point mass at each elbow, elbow plus the elbow's share of the forearm."""
+        return self.elbow_mass + self.forearm_elbow_share * self.forearm_mass
+
+    def replace(self, **changes: float) -> "DeltaParams":
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def as_dict(self) -> dict[str, float]:
+        """The fields as a plain dict, in declaration order."""
+        return dataclasses.asdict(self)
+
+
+def load_params(path: str | Path) -> DeltaParams:
+    """Read robot parameters from a TOML file with a ``[robot]`` table.
+
+    Every field of :class:`DeltaParams` must be given: a robot file is complete.
+
+    Parameters
+    ----------
+    path : str or Path
+        The robot file (see ``delta_ctrl/configs/paper_robot.toml``).
+
+    Returns
+    -------
+    DeltaParams
+
+    Raises
+    ------
+    ConfigError
+        On a malformed file, an unknown or missing key, or a value out of range; the
+        message names the file, the key and the value.
+    """
+    try:
+        return load_dataclass(DeltaParams, path, table="robot", require_all=True)
+    except ConfigError as exc:
+        msg = str(exc)
+        if not msg.startswith(str(path)):
+            msg = f"{path}: {msg}"
+        raise ConfigError(msg) from None

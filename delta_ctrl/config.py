@@ -22,7 +22,14 @@ from .errors import ConfigError
 
 T = TypeVar("T")
 
-__all__ = ["read_toml", "from_mapping", "load_dataclass", "check_positive", "check_finite"]
+__all__ = [
+    "read_toml",
+    "from_mapping",
+    "load_dataclass",
+    "check_positive",
+    "check_finite",
+    "check_number_fields",
+]
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
@@ -192,3 +199,20 @@ def check_positive(name: str, value: float, *, unit: str = "") -> None:
     if not value > 0:
         u = f" {unit}" if unit else ""
         raise ConfigError(f"'{name}' must be > 0, got {value!r}{u}")
+
+
+def check_number_fields(obj: Any, names: Any = None) -> None:
+    """Raise :class:`ConfigError` unless every (named) field of dataclass ``obj`` is a finite number.
+
+    Parameters
+    ----------
+    obj : dataclass instance
+        The settings object, typically from its ``__post_init__``.
+    names : iterable of str, optional
+        The fields to check; all fields when omitted.
+    """
+    for name in names if names is not None else (f.name for f in dataclasses.fields(obj)):
+        value = getattr(obj, name)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"'{name}' must be a number, got {value!r}")
+        check_finite(name, value)

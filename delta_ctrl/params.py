@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from .config import check_finite, check_positive, load_dataclass
+from .config import check_number_fields, check_positive, load_dataclass
 from .errors import ConfigError
 
 __all__ = ["DeltaParams", "load_params", "PAPER_ROBOT_FILE"]
@@ -86,11 +86,7 @@ class DeltaParams:
     """tau_max [N m]: peak joint-side torque of each actuator."""
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ConfigError(f"'{f.name}' must be a number, got {value!r}")
-            check_finite(f.name, value)
+        check_number_fields(self)
         for name in _UNITS:
             if name in ("payload_mass", "forearm_elbow_share"):
                 continue

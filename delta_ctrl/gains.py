@@ -1,0 +1,101 @@
+"""Controller gains of the paper (section 4) and their validation.
+
+The gains enter the control law (10) with the nonlinear gains (13)-(14), the PD-SMC
+comparison law (fixed gains K_p0, K_d0 and H), and the theorem's conditions (15)-(17).
+``delta_ctrl/configs/paper_gains.toml`` holds the paper's values.
+
+Note (DESIGN.md §5): with alpha1, alpha2 < 1 the gains (13)-(14) grow as the error
+shrinks, the reverse of the paper's Remark 3. The laws are implemented as written.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+from .config import check_number_fields, check_positive, load_dataclass
+from .errors import ConfigError
+
+__all__ = ["Gains", "load_gains", "PAPER_GAINS_FILE"]
+
+#: The shipped gains file with the paper's values.
+PAPER_GAINS_FILE: Path = Path(str(resources.files("delta_ctrl") / "configs" / "paper_gains.toml"))
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Gains of NPD (13)-(14), PD-SMC and NPD-SMC (10), joint-side units.
+
+    All gains must be finite and > 0, with ``kp_min <= kp_max`` and
+    ``kd_min <= kd_max``; a violation raises :class:`~delta_ctrl.errors.ConfigError`
+    naming the field and the value.
+    """
+
+    kp0: float
+    """K_p0 [N m/rad]: base proportional gain of (13); PD-SMC's fixed K_p."""
+    kd0: float
+    """K_d0 [N m s/rad]: base derivative gain of (14); PD-SMC's fixed K_d."""
+    kp_min: float
+    """K_pmin [N m/rad]: lower clip of K_p(q~) in (13)."""
+    kp_max: float
+    """K_pmax [N m/rad]: upper clip of K_p(q~) in (13)."""
+    kd_min: float
+    """K_dmin [N m s/rad]: lower clip of K_d(q~dot) in (14)."""
+    kd_max: float
+    """K_dmax [N m s/rad]: upper clip of K_d(q~dot) in (14)."""
+    lam: float
+    """lambda [1/s]: slope of the sliding variable s = q~dot + lambda q~."""
+    alpha1: float
+    """alpha_1 [-]: exponent of the nonlinear proportional gain (13)."""
+    alpha2: float
+    """alpha_2 [-]: exponent of the nonlinear derivative gain (14)."""
+    delta1: float
+    """delta_1 [rad]: error threshold of (13)."""
+    delta2: float
+    """delta_2 [rad/s]: error-rate threshold of (14)."""
+    h: float
+    """H [N m]: switching gain of the sliding-mode term in (10)."""
+
+    def __post_init__(self) -> None:
+        check_number_fields(self)
+        for f in dataclasses.fields(self):
+            check_positive(f.name, getattr(self, f.name))
+        if self.kp_min > self.kp_max:
+            raise ConfigError(
+                f"gain 'kp_min' = {self.kp_min!r} must be <= 'kp_max' = {self.kp_max!r}"
+            )
+        if self.kd_min > self.kd_max:
+            raise ConfigError(
+                f"gain 'kd_min' = {self.kd_min!r} must be <= 'kd_max' = {self.kd_max!r}"
+            )
+
+    @classmethod
+    def paper(cls) -> "Gains":
+        """The paper's gains (section 4), from the shipped file."""
+        return load_gains(PAPER_GAINS_FILE)
+
+    def replace(self, **changes: float) -> "Gains":
+        """A copy with some gains changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def as_dict(self) -> dict[str, float]:
+        """The gains as a plain dict, in declaration order."""
+        return dataclasses.asdict(self)
+
+
+def load_gains(path: str | Path) -> Gains:
+    """Read gains from a TOML file with a ``[gains]`` table holding every field.
+
+    Raises
+    ------
+    ConfigError
+        On a malformed file, an unknown or missing key, a non-positive gain, or
+        ``kp_min > kp_max`` / ``kd_min > kd_max``; the message names the field.
+    """
+    try:
+        return load_dataclass(Gains, path, table="gains", require_all=True)
+    except ConfigError as exc:
+        msg = str(exc)
+        raise ConfigError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None

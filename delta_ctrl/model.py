@@ -33,6 +33,9 @@ batched path (:meth:`DeltaModel.batch`) through ``Function.map``.
 from __future__ import annotations
 
 import math
+import os
+import shutil
+import warnings
 from dataclasses import dataclass
 import casadi as ca
 import numpy as np
@@ -109,6 +112,11 @@ class DeltaModel:
         ``|B_ii| / (L_A L_B)`` (both in [0, 1]: 1 is best, 0 singular) below which the
         numpy wrappers raise :class:`WorkspaceError`. Default 1e-2, i.e. a Jacobian
         at most about a hundred times worse conditioned than at its best.
+    jit : bool, optional
+        Compile the batched functions to C with the system compiler (CasADi's
+        ``shell`` JIT, about 0.2 s per function on first use). Default: on when a C
+        compiler is found and the environment variable ``DELTA_CTRL_JIT`` is not
+        ``0``; if compilation fails the CasADi virtual machine is used.
 
     Notes
     -----
@@ -121,13 +129,16 @@ class DeltaModel:
         params: DeltaParams | None = None,
         *,
         singularity_tolerance: float = DEFAULT_SINGULARITY_TOLERANCE,
+        jit: bool | None = None,
     ) -> None:
         self.params = params if params is not None else DeltaParams.paper()
         if not 0.0 < singularity_tolerance < 1.0:
             raise ValueError(f"singularity_tolerance must be in (0, 1), got {singularity_tolerance!r}")
         self.singularity_tolerance = float(singularity_tolerance)
         self.functions = self._build()
+        self.jit = _jit_default() if jit is None else bool(jit)
         self._mapped: dict[tuple[str, int], ca.Function] = {}
+        self._compiled_cache: dict[str, ca.Function] = {}
 
     # ------------------------------------------------------------------ building
     def _build(self) -> ModelFunctions:
@@ -375,13 +386,55 @@ class DeltaModel:
         return self.ik(HOME_POSITION)
 
     # ------------------------------------------------------------------ batched path
-    def mapped(self, name: str, n: int) -> ca.Function:
-        """``self.functions.<name>`` mapped over ``n`` points, on two threads (cached)."""
-        key = (name, int(n))
+    def _compiled(self, name: str) -> ca.Function:
+        """The Function ``name`` (a model function or a fused checked one), JIT-compiled when enabled."""
+        fn = self._compiled_cache.get(name)
+        if fn is not None:
+            return fn
+        if name.endswith("#checked"):
+            base_name = name[: -len("#checked")]
+            base: ca.Function = getattr(self.functions, base_name)
+            syms = [ca.SX.sym(base.name_in(i), base.size_in(i)) for i in range(base.n_in())]
+            outs = list(base.call(syms))
+            if base_name == "ik":
+                outs += list(self.functions.ik_conditioning(syms[0]))
+                outs += list(self.functions.conditioning(outs[0]))
+            else:
+                outs += list(self.functions.conditioning(syms[0]))
+            expr_fn = ca.Function(base_name + "_checked", syms, [ca.cse(o) for o in outs])
+        else:
+            expr_fn = getattr(self.functions, name)
+        fn = expr_fn
+        if self.jit:
+            try:
+                fn = ca.Function(
+                    expr_fn.name() + "_jit", expr_fn.sx_in(), expr_fn.call(expr_fn.sx_in()),
+                    {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"], "verbose": False}},
+                )
+            except RuntimeError as exc:  # no working C compiler: stay on the virtual machine
+                warnings.warn(f"delta_ctrl: JIT compilation unavailable ({exc}); using the CasADi VM")
+                self.jit = False
+                fn = expr_fn
+        self._compiled_cache[name] = fn
+        return fn
+
+    def mapped(self, name: str, n: int, *, checked: bool = False) -> ca.Function:
+        """``self.functions.<name>`` mapped over ``n`` points on two threads (cached).
+
+        Parameters
+        ----------
+        name : str
+            A field of :class:`ModelFunctions`.
+        n : int
+            The number of points (columns of each input).
+        checked : bool, optional
+            Append the conditioning outputs of the evaluated points (for ``ik``:
+            ``ratio, side`` and the conditioning at the solution).
+        """
+        key = (name + ("#checked" if checked else ""), int(n))
         fn = self._mapped.get(key)
         if fn is None:
-            base: ca.Function = getattr(self.functions, name)
-            fn = base.map(int(n), "thread", _threads())
+            fn = self._compiled(key[0]).map(int(n), "thread", _threads())
             self._mapped[key] = fn
         return fn
 
@@ -395,8 +448,9 @@ class DeltaModel:
         *args : array_like, shape (N, 3)
             One row per point for each input of the function.
         check : bool, optional
-            Validate every point first (default); the first bad point raises
-            :class:`WorkspaceError` naming its index.
+            Validate every point (default), in the same compiled call as the
+            evaluation; the first bad point raises :class:`WorkspaceError` naming
+            its index.
 
         Returns
         -------
@@ -412,27 +466,31 @@ class DeltaModel:
             if bad.any():
                 i = int(np.argmax(bad))
                 raise WorkspaceError(f"point {i}: argument {k + 1} = {_fmt(a[i])} is not finite")
+        fn = self.mapped(name, n, checked=check)
+        res = _evaluate_dense(fn, arrays)
+        n_out = getattr(self.functions, name).n_out()
         if check:
+            diag = res[n_out:]
             if name == "ik":
-                self.check_x_batch(arrays[0])
-            else:
-                self.check_q_batch(arrays[0])
-        fn = self.mapped(name, n)
-        out = np.asarray(fn(*[a.T for a in arrays]))
-        rows = fn.size1_out(0)
-        if rows == 1 and out.shape[1] == n:
-            return out.ravel()
-        if out.shape[1] == n:
-            return out.T.copy()
-        cols = out.shape[1] // n
-        return out.reshape(rows, n, cols).transpose(1, 0, 2).copy()
+                ratio, side = diag[0].T, diag[1].ravel()
+                bad = ~(np.all(np.abs(ratio) < 1.0, axis=1) & (side < 0))
+                if bad.any():
+                    i = int(np.argmax(bad))
+                    raise WorkspaceError(f"point {i}: {self._x_problem(arrays[0][i], ratio[i], float(side[i]))}")
+                diag = diag[2:]
+            found = self._q_batch_problem(res[0].T if name == "ik" else arrays[0], *diag)
+            if found:
+                i, problem = found
+                prefix = f"x = {_fmt(arrays[0][i])} m: " if name == "ik" else ""
+                raise WorkspaceError(f"point {i}: {prefix}{problem}")
+        return _unstack(res[0], n)
 
-    def _q_batch_problem(self, Q: NDArray[np.float64]) -> tuple[int, str] | None:
-        n = Q.shape[0]
-        disc, ka, kb = self.mapped("conditioning", n)(Q.T)
-        disc = np.asarray(disc).ravel()
-        ka = np.asarray(ka).ravel()
-        kb = np.asarray(kb).T
+    def _q_batch_problem(
+        self, Q: NDArray[np.float64], disc: NDArray[np.float64], ka: NDArray[np.float64], kb: NDArray[np.float64]
+    ) -> tuple[int, str] | None:
+        disc = disc.ravel()
+        ka = ka.ravel()
+        kb = kb.T
         tol = self.singularity_tolerance
         bad = ~((disc > 0) & (ka >= tol) & np.all(kb >= tol, axis=1))
         if not bad.any():
@@ -448,40 +506,57 @@ class DeltaModel:
         WorkspaceError
             Naming the index of the first bad row and what is wrong with it.
         """
-        Qa = np.atleast_2d(np.asarray(Q, dtype=float))
-        found = self._q_batch_problem(Qa)
-        if found:
-            raise WorkspaceError(f"point {found[0]}: {found[1]}")
+        self.batch("conditioning", Q)
 
     def check_x_batch(self, X: ArrayLike) -> NDArray[np.float64]:
-        """Validate many plate positions (rows of ``X``); return their joint angles.
+        """Validate many plate positions (rows of ``X``); return their joint angles (N, 3).
 
         Raises
         ------
         WorkspaceError
             Naming the index of the first unreachable or near-singular row.
         """
-        Xa = np.atleast_2d(np.asarray(X, dtype=float))
-        n = Xa.shape[0]
-        ratio, side = self.mapped("ik_conditioning", n)(Xa.T)
-        ratio = np.asarray(ratio).T
-        side = np.asarray(side).ravel()
-        bad = ~(np.all(np.abs(ratio) < 1.0, axis=1) & (side < 0))
-        if bad.any():
-            i = int(np.argmax(bad))
-            raise WorkspaceError(f"point {i}: {self._x_problem(Xa[i], ratio[i], float(side[i]))}")
-        Q = np.asarray(self.mapped("ik", n)(Xa.T)).T.copy()
-        found = self._q_batch_problem(Q)
-        if found:
-            i, problem = found
-            raise WorkspaceError(f"point {i}: x = {_fmt(Xa[i])} m: {problem}")
-        return Q
-
+        return self.batch("ik", X)
 
 def _threads() -> int:
-    import os
-
     return max(1, min(2, os.cpu_count() or 1))
+
+
+def _jit_default() -> bool:
+    if os.environ.get("DELTA_CTRL_JIT", "1").strip() in ("0", "false", "no", "off"):
+        return False
+    return shutil.which(os.environ.get("CC", "gcc")) is not None or shutil.which("cc") is not None
+
+
+def _evaluate_dense(fn: ca.Function, arrays: list[NDArray[np.float64]]) -> list[NDArray[np.float64]]:
+    """Evaluate a mapped Function on (N, k) arrays through raw buffers (no DM copies).
+
+    CasADi stores matrices column-major, so a k x N input is the C-ordered (N, k)
+    array as it is, and each rows x cols output is returned here as its transpose view.
+    """
+    buf, evaluate = fn.buffer()
+    inputs = [np.ascontiguousarray(a) for a in arrays]
+    for i, a in enumerate(inputs):
+        buf.set_arg(i, memoryview(a))
+    outs = []
+    for i in range(fn.n_out()):
+        if not fn.sparsity_out(i).is_dense():
+            raise RuntimeError(f"output {i} of {fn.name()} is sparse")  # pragma: no cover
+        o = np.empty((fn.size2_out(i), fn.size1_out(i)))
+        buf.set_res(i, memoryview(o))
+        outs.append(o)
+    evaluate()
+    return [o.T for o in outs]
+
+
+def _unstack(out: NDArray[np.float64], n: int) -> NDArray[np.float64]:
+    """Mapped output (rows x n*cols, points side by side) to (n,), (n, rows) or (n, rows, cols)."""
+    rows = out.shape[0]
+    if rows == 1 and out.shape[1] == n:
+        return out.ravel().copy()
+    if out.shape[1] == n:
+        return out.T.copy()
+    return out.reshape(rows, n, out.shape[1] // n).transpose(1, 0, 2).copy()
 
 
 def _vec(dm: ca.DM) -> NDArray[np.float64]:

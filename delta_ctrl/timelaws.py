@@ -1,0 +1,758 @@
+"""Time laws along a path: the paper's parabolic profile and time-optimal parameterisations.
+
+A time law maps time t to the arc length s(t) of a :class:`~delta_ctrl.paths.Path`, with
+``sd = ds/dt``, ``sdd`` and ``sddd``. Along an arc-length path ``pdot = p' sd`` and
+``pddot = p' sdd + p'' sd^2``, so ``|pdot| = sd`` and, p' being orthogonal to p'',
+``|pddot|^2 = sdd^2 + kappa^2 sd^4`` with kappa = |p''| the curvature.
+
+- :func:`parabolic_profile`, :func:`paper_timing`: the paper's "parabolic position
+  profile" (section 4), run on each segment rest to rest: constant acceleration a_max,
+  cruise at v_max if reached, constant deceleration. It bounds the *tangential*
+  acceleration only; on an arc the centripetal part ``kappa sd^2`` comes on top.
+- :func:`time_optimal`: the time-optimal parameterisation by reachability analysis as
+  in TOPP-RA (Pham and Pham, 2018), in ``x = sd^2`` and ``u = sdd`` on a grid of N arc
+  lengths, ``x_{i+1} = x_i + 2 (s_{i+1} - s_i) u_i``. Every limit is a linear inequality
+  ``a u + b x <= c`` at each grid point: Cartesian speed, the acceleration limit of the
+  selected kind (``tangential`` |sdd| <= a_max; ``axis`` each |pddot_k| <= a_max;
+  ``norm`` |pddot| <= a_max, the disc ``u^2 + (kappa x)^2 <= a_max^2`` replaced by an
+  inscribed 48-gon: never looser, at most 0.21 % tighter), joint speeds, and joint torques
+  of the nominal inverse dynamics ``tau = M(q) qdd + C(q, qd) qd + G(q)``, eq. (1) with w = 0.
+  The plate is at rest at the start, at the end and at every cusp of the path.
+- :func:`time_optimal_jerk`: the same limits plus a bound on the path jerk
+  ``sddd = d^3 s/dt^3`` (the tangential jerk), a free-final-time optimal control problem
+  per rest-to-rest section solved with CasADi and IPOPT from the time-optimal solution.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .config import check_number_fields, check_positive
+from .errors import ConfigError, DeltaCtrlError
+from .paths import Path
+
+__all__ = [
+    "ACCEL_LIMIT_KINDS",
+    "InfeasibleLimitsError",
+    "Limits",
+    "ParabolicProfile",
+    "PathTiming",
+    "ParabolicTiming",
+    "NodeTiming",
+    "JerkTiming",
+    "PathConstraints",
+    "parabolic_profile",
+    "paper_timing",
+    "path_constraints",
+    "time_optimal",
+    "time_optimal_jerk",
+]
+
+#: The kinds of acceleration limit (see the module docstring).
+ACCEL_LIMIT_KINDS: tuple[str, ...] = ("tangential", "norm", "axis")
+
+#: Vertices of the polygon inscribed in the acceleration disc of the ``norm`` limit.
+NORM_POLYGON_VERTICES: int = 48
+
+
+class InfeasibleLimitsError(DeltaCtrlError, ValueError):
+    """The limits cannot be met somewhere on the path; the message says where and why."""
+
+
+@dataclass(frozen=True)
+class Limits:
+    """The limits a time law must respect (SI units, all > 0).
+
+    Construction validates every field and raises :class:`ConfigError` naming it.
+    """
+
+    v_max: float
+    """Cartesian speed limit |pdot| <= v_max [m/s]."""
+    a_max: float
+    """Acceleration limit [m/s^2], of the kind chosen where it is used."""
+    joint_speed: float = math.inf
+    """Joint speed limit |qdot_i| <= joint_speed [rad/s]."""
+    torque: float = math.inf
+    """Joint torque limit |tau_i| <= torque [N m] (nominal inverse dynamics)."""
+    jerk: float = math.inf
+    """Path jerk limit |sddd| <= jerk [m/s^3] (only for ``optimal-jerk``)."""
+
+    def __post_init__(self) -> None:
+        for name, unit in (("v_max", "m/s"), ("a_max", "m/s^2"), ("joint_speed", "rad/s"),
+                           ("torque", "N m"), ("jerk", "m/s^3")):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value):
+                raise ConfigError(f"limit '{name}' must be a number, got {value!r}")
+            if not value > 0:
+                raise ConfigError(f"limit '{name}' must be > 0, got {value!r} {unit}")
+
+
+def _check_kind(kind: str) -> str:
+    if kind not in ACCEL_LIMIT_KINDS:
+        raise ConfigError(f"accel_limit must be one of {', '.join(ACCEL_LIMIT_KINDS)}, got {kind!r}")
+    return kind
+
+
+# ---------------------------------------------------------------------- time laws
+class PathTiming:
+    """A time law s(t) on ``[0, duration]``: subclasses implement :meth:`sample`."""
+
+    duration: float
+    law: str = ""
+
+    def sample(self, t: ArrayLike) -> tuple[NDArray[np.float64], ...]:
+        """Arc length and its time derivatives at times ``t`` (clipped to [0, duration]).
+
+        Returns
+        -------
+        s, sd, sdd, sddd : ndarray, shape (n,)
+            [m], [m/s], [m/s^2], [m/s^3]. Where sdd jumps, sddd is reported as 0
+            (it is a Dirac impulse there).
+        """
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class ParabolicProfile:
+    """Rest-to-rest parabolic position profile over a length (the paper's, section 4).
+
+    Accelerate at ``a_max`` for ``t_acc``, cruise at ``v_peak`` for ``t_cruise``,
+    decelerate at ``a_max``: a trapezoid in speed if v_max is reached, else a triangle.
+    """
+
+    length: float
+    """Distance covered [m]."""
+    v_max: float
+    """Speed limit [m/s]."""
+    a_max: float
+    """Tangential acceleration [m/s^2]."""
+    t_acc: float
+    """Duration of the acceleration (and of the deceleration) phase [s]."""
+    t_cruise: float
+    """Duration of the cruise [s] (0 for a triangle)."""
+    v_peak: float
+    """Peak speed reached [m/s]."""
+
+    @property
+    def duration(self) -> float:
+        """Total time [s]."""
+        return 2.0 * self.t_acc + self.t_cruise
+
+    @property
+    def triangular(self) -> bool:
+        """True when v_max is not reached."""
+        return self.t_cruise == 0.0
+
+    def evaluate(self, t: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """s, sd, sdd at local times ``t`` (clipped to [0, duration])."""
+        a, ta, v = self.a_max, self.t_acc, self.v_peak
+        T = self.duration
+        tt = np.clip(np.asarray(t, dtype=float), 0.0, T)
+        t2 = ta + self.t_cruise
+        s_acc = 0.5 * a * ta * ta
+        rem = T - tt
+        s = np.where(tt < ta, 0.5 * a * tt * tt,
+                     np.where(tt < t2, s_acc + v * (tt - ta), self.length - 0.5 * a * rem * rem))
+        sd = np.where(tt < ta, a * tt, np.where(tt < t2, v, a * rem))
+        sdd = np.where(tt < ta, a, np.where(tt < t2, 0.0, -a))
+        sdd = np.where(tt >= T, 0.0, sdd)
+        return s, sd, sdd
+
+
+def parabolic_profile(length: float, v_max: float, a_max: float) -> ParabolicProfile:
+    """The paper's rest-to-rest parabolic profile over ``length``, in closed form.
+
+    Trapezoid when ``length >= v_max^2 / a_max``: ``t_acc = v_max / a_max``,
+    ``t_cruise = (length - v_max^2/a_max) / v_max``; otherwise a triangle with
+    ``t_acc = sqrt(length / a_max)`` and peak speed ``sqrt(length a_max)``.
+
+    Raises
+    ------
+    ConfigError
+        If any argument is not finite and > 0.
+    """
+    check_positive("length", length, unit="m")
+    check_positive("v_max", v_max, unit="m/s")
+    check_positive("a_max", a_max, unit="m/s^2")
+    if length >= v_max * v_max / a_max:
+        ta = v_max / a_max
+        return ParabolicProfile(length, v_max, a_max, ta, (length - v_max * ta) / v_max, v_max)
+    ta = math.sqrt(length / a_max)
+    return ParabolicProfile(length, v_max, a_max, ta, 0.0, a_max * ta)
+
+
+class ParabolicTiming(PathTiming):
+    """The paper's time law on a whole path: one :class:`ParabolicProfile` per segment."""
+
+    law = "paper"
+
+    def __init__(self, path: Path, profiles: list[ParabolicProfile]) -> None:
+        self.path = path
+        self.profiles = tuple(profiles)
+        self.starts = np.concatenate([[0.0], np.cumsum([p.duration for p in profiles])])
+        self.duration = float(self.starts[-1])
+
+    def sample(self, t: ArrayLike) -> tuple[NDArray[np.float64], ...]:
+        tt = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), 0.0, self.duration)
+        k = np.clip(np.searchsorted(self.starts, tt, side="right") - 1, 0, len(self.profiles) - 1)
+        s, sd, sdd = (np.empty_like(tt) for _ in range(3))
+        for j, prof in enumerate(self.profiles):
+            m = k == j
+            if m.any():
+                sj, sdj, sddj = prof.evaluate(tt[m] - self.starts[j])
+                s[m], sd[m], sdd[m] = sj + self.path.breaks[j], sdj, sddj
+        return s, sd, sdd, np.zeros_like(tt)
+
+
+def paper_timing(path: Path, v_max: float, a_max: float) -> ParabolicTiming:
+    """The paper's law: each segment of ``path`` rest to rest with :func:`parabolic_profile`."""
+    return ParabolicTiming(path, [parabolic_profile(seg.length, v_max, a_max) for seg in path.segments])
+
+
+class NodeTiming(PathTiming):
+    """A time law given on a grid: ``x_i = sd^2`` at ``s_i``, constant ``sdd = u_i`` between.
+
+    Between grid points ``sd`` is linear in time, and the time step is
+    ``2 (s_{i+1} - s_i) / (sd_i + sd_{i+1})``, exactly.
+    """
+
+    def __init__(self, s: NDArray[np.float64], x: NDArray[np.float64], law: str = "optimal",
+                 info: dict[str, Any] | None = None) -> None:
+        self.s = np.asarray(s, dtype=float)
+        self.x = np.maximum(np.asarray(x, dtype=float), 0.0)
+        ds = np.diff(self.s)
+        self.u = np.diff(self.x) / (2.0 * ds)
+        self.sd = np.sqrt(self.x)
+        den = self.sd[:-1] + self.sd[1:]
+        if np.any(den <= 0):
+            i = int(np.argmax(den <= 0))
+            raise InfeasibleLimitsError(f"the time law stands still between s = {self.s[i]:.6g} and {self.s[i + 1]:.6g} m")
+        self.t = np.concatenate([[0.0], np.cumsum(2.0 * ds / den)])
+        self.duration = float(self.t[-1])
+        self.law = law
+        self.info = dict(info or {})
+
+    def sample(self, t: ArrayLike) -> tuple[NDArray[np.float64], ...]:
+        tt = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), 0.0, self.duration)
+        i = np.clip(np.searchsorted(self.t, tt, side="right") - 1, 0, self.s.size - 2)
+        tau = tt - self.t[i]
+        u = self.u[i]
+        sd = np.maximum(self.sd[i] + u * tau, 0.0)
+        s = np.minimum(self.s[i] + self.sd[i] * tau + 0.5 * u * tau * tau, self.s[i + 1])
+        return s, sd, u.copy(), np.zeros_like(tt)
+
+
+class JerkTiming(PathTiming):
+    """A time law with piecewise-constant path jerk, section by section (rest to rest).
+
+    Section k starts at time ``t0[k]`` and arc length ``s0[k]`` and has ``K`` pieces of
+    duration ``h[k]`` with jerks ``j[k]`` and knot states (s, sd, sdd).
+    """
+
+    law = "optimal-jerk"
+
+    def __init__(self, sections: list[dict[str, Any]], info: dict[str, Any] | None = None,
+                 time_scale: float = 1.0) -> None:
+        self.sections = sections
+        self.t0 = np.concatenate([[0.0], np.cumsum([sec["h"] * len(sec["j"]) for sec in sections])])
+        self.time_scale = float(time_scale)
+        self.duration = float(self.t0[-1]) * self.time_scale
+        self.info = dict(info or {})
+        self.info["time_scale"] = self.time_scale
+
+    def slowed(self, factor: float) -> "JerkTiming":
+        """The same law run ``factor`` (>= 1) times slower: speeds / factor, accelerations
+        / factor^2, jerks / factor^3."""
+        return JerkTiming(self.sections, self.info, self.time_scale * factor)
+
+    def sample(self, t: ArrayLike) -> tuple[NDArray[np.float64], ...]:
+        c = self.time_scale
+        s, sd, sdd, sddd = self._sample(np.atleast_1d(np.asarray(t, dtype=float)) / c)
+        return s, sd / c, sdd / c**2, sddd / c**3
+
+    def _sample(self, tt: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
+        tt = np.clip(tt, 0.0, float(self.t0[-1]))
+        k = np.clip(np.searchsorted(self.t0, tt, side="right") - 1, 0, len(self.sections) - 1)
+        out = [np.zeros_like(tt) for _ in range(4)]
+        for j, sec in enumerate(self.sections):
+            m = k == j
+            if not m.any():
+                continue
+            h, jk = sec["h"], sec["j"]
+            loc = tt[m] - self.t0[j]
+            i = np.clip((loc // h).astype(int), 0, jk.size - 1)
+            tau = loc - i * h
+            s0, v0, a0, jj = sec["s"][i], sec["v"][i], sec["a"][i], jk[i]
+            out[0][m] = s0 + v0 * tau + a0 * tau**2 / 2 + jj * tau**3 / 6
+            out[1][m] = np.maximum(v0 + a0 * tau + jj * tau**2 / 2, 0.0)
+            out[2][m] = a0 + jj * tau
+            out[3][m] = jj
+        return tuple(out)
+
+
+# ---------------------------------------------------------------------- constraints
+@dataclass
+class PathConstraints:
+    """The limits as linear inequalities in (u, x) = (sdd, sd^2) on a grid.
+
+    For interval i (from ``s[i]`` to ``s[i+1]``): ``A[i] u_i + B[i] x_i <= C[i]``, and
+    ``x_lo[i] <= x_i <= x_hi[i]`` at every grid point. With the *interpolation* scheme
+    (as toppra's default) the limits of grid point i + 1 are also imposed on ``u_i``
+    through ``x_{i+1} = x_i + 2 ds u_i``.
+    """
+
+    s: NDArray[np.float64]
+    A: NDArray[np.float64]
+    B: NDArray[np.float64]
+    C: NDArray[np.float64]
+    x_hi: NDArray[np.float64]
+    labels: list[str]
+    x_labels: NDArray[np.str_]
+    stops: NDArray[np.int64]
+    gravity: NDArray[np.float64]
+    q: NDArray[np.float64]
+    torque_limit: float
+    kappa: NDArray[np.float64]
+    """Curvature |p''| at every grid point, right-sided [1/m]."""
+    accel_limit: str
+    node_rows: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]] = field(repr=False)
+    """(A, B, C) at every grid point, right-sided (for the jerk law's interpolants)."""
+
+
+def _kinematic_function(model: Any) -> ca.Function:
+    """x, ps, pss -> q, qs, qss, a_tau, b_tau, G: the path terms in joint space."""
+    cache = getattr(model, "_path_terms_fn", None)
+    if cache is not None:
+        return cache
+    f = model.functions
+    x, ps, pss = ca.SX.sym("x", 3), ca.SX.sym("ps", 3), ca.SX.sym("pss", 3)
+    q = f.ik(x)
+    J = f.jacobian(q)
+    qs = ca.solve(J, ps)
+    qss = ca.solve(J, pss - f.jacobian_dot(q, qs) @ qs)
+    g = f.gravity(q)
+    z = ca.DM.zeros(3)
+    a_tau = f.inverse_dynamics(q, z, qs) - g
+    b_tau = f.inverse_dynamics(q, qs, qss) - g
+    fn = ca.Function("path_terms", [x, ps, pss], [q, qs, qss, a_tau, b_tau, g])
+    model._path_terms_fn = fn
+    return fn
+
+
+def _node_terms(path: Path, model: Any, s: NDArray[np.float64], side: str) -> dict[str, NDArray[np.float64]]:
+    p, ps, pss = path.evaluate(s, side=side)
+    fn = _kinematic_function(model).map(s.size, "thread", 2)
+    outs = fn(p.T, ps.T, pss.T)
+    q, qs, qss, a_tau, b_tau, g = (np.asarray(o).T for o in outs)
+    return {"p": p, "ps": ps, "pss": pss, "q": q, "qs": qs, "qss": qss, "a_tau": a_tau, "b_tau": b_tau, "g": g}
+
+
+def _rows(terms: dict[str, NDArray[np.float64]], limits: Limits, kind: str) -> tuple[NDArray, NDArray, NDArray, list[str]]:
+    """(A, B, C, labels) at each grid point of the acceleration and torque limits."""
+    n = terms["p"].shape[0]
+    ps, pss = terms["ps"], terms["pss"]
+    A, B, C, labels = [], [], [], []
+    amax = limits.a_max
+    if kind == "tangential":
+        for sgn in (1.0, -1.0):
+            A.append(np.full(n, sgn)); B.append(np.zeros(n)); C.append(np.full(n, amax))
+            labels.append(f"tangential acceleration {'<=' if sgn > 0 else '>='} {'' if sgn > 0 else '-'}a_max")
+    elif kind == "axis":
+        for k, ax in enumerate("xyz"):
+            for sgn in (1.0, -1.0):
+                A.append(sgn * ps[:, k]); B.append(sgn * pss[:, k]); C.append(np.full(n, amax))
+                labels.append(f"acceleration {'+' if sgn > 0 else '-'}{ax} <= a_max")
+    else:  # norm: inscribed polygon of the disc u^2 + (kappa x)^2 <= a_max^2, w = kappa x >= 0
+        kappa = np.linalg.norm(pss, axis=1)
+        K = NORM_POLYGON_VERTICES
+        for j in range(K // 2):
+            phi = (2 * j + 1) * math.pi / K
+            A.append(np.full(n, math.cos(phi))); B.append(math.sin(phi) * kappa)
+            C.append(np.full(n, amax * math.cos(math.pi / K)))
+            labels.append("acceleration norm <= a_max")
+    if math.isfinite(limits.torque):
+        for i in range(3):
+            for sgn in (1.0, -1.0):
+                A.append(sgn * terms["a_tau"][:, i]); B.append(sgn * terms["b_tau"][:, i])
+                C.append(limits.torque - sgn * terms["g"][:, i])
+                labels.append(f"torque joint {i + 1} {'<=' if sgn > 0 else '>='} {'' if sgn > 0 else '-'}tau_max")
+    return np.column_stack(A), np.column_stack(B), np.column_stack(C), labels
+
+
+def _x_bounds(terms: dict[str, NDArray[np.float64]], limits: Limits) -> tuple[NDArray, NDArray]:
+    """Upper bounds on x = sd^2 from the Cartesian and joint speed limits, and which binds."""
+    cand = [limits.v_max**2 / np.sum(terms["ps"] ** 2, axis=1)]
+    names = ["speed"]
+    if math.isfinite(limits.joint_speed):
+        qs2 = np.maximum(terms["qs"] ** 2, 1e-300)
+        for i in range(3):
+            cand.append(limits.joint_speed**2 / qs2[:, i])
+            names.append(f"joint speed {i + 1}")
+    cand_a = np.column_stack(cand)
+    k = np.argmin(cand_a, axis=1)
+    return cand_a[np.arange(k.size), k], np.array(names)[k]
+
+
+def path_constraints(path: Path, model: Any, limits: Limits, accel_limit: str = "norm",
+                     s: ArrayLike | None = None, n: int = 1000,
+                     scheme: str = "interpolation") -> PathConstraints:
+    """Assemble the limits as linear inequalities in (sdd, sd^2) on a grid of ``path``.
+
+    Parameters
+    ----------
+    path : Path
+    model : DeltaModel
+        Supplies ik, J, Jdot and the inverse dynamics (evaluated in one batch).
+    limits : Limits
+    accel_limit : {"norm", "tangential", "axis"}
+    s : array_like, optional
+        The grid (increasing, from 0 to the length, containing every junction);
+        ``path.grid(n)`` when omitted.
+    n : int
+        Grid size when ``s`` is omitted.
+    scheme : {"interpolation", "collocation"}
+        Impose the limits of both ends of each interval on its u (default), or of its
+        start only.
+
+    Returns
+    -------
+    PathConstraints
+    """
+    kind = _check_kind(accel_limit)
+    if scheme not in ("interpolation", "collocation"):
+        raise ConfigError(f"scheme must be 'interpolation' or 'collocation', got {scheme!r}")
+    sg = path.grid(n) if s is None else np.asarray(s, dtype=float)
+    if sg.ndim != 1 or sg.size < 2 or np.any(np.diff(sg) <= 0):
+        raise ConfigError("the grid must be increasing with at least 2 points")
+    path.check_workspace(model)
+    right = _node_terms(path, model, sg, "right")
+    bidx = np.flatnonzero(np.isin(sg, path.breaks[1:-1]))
+    left = {k: v.copy() for k, v in right.items()}
+    if bidx.size:
+        lt = _node_terms(path, model, sg[bidx], "left")
+        for k in left:
+            left[k][bidx] = lt[k]
+    Ar, Br, Cr, labels = _rows(right, limits, kind)
+    xr, xr_lab = _x_bounds(right, limits)
+    xl, xl_lab = _x_bounds(left, limits)
+    x_hi = np.minimum(xr, xl)
+    x_lab = np.where(xr <= xl, xr_lab, xl_lab)
+    A, B, C = Ar[:-1], Br[:-1], Cr[:-1]
+    if scheme == "interpolation":
+        Al, Bl, Cl, _ = _rows(left, limits, kind)
+        two_ds = 2.0 * np.diff(sg)[:, None]
+        A = np.hstack([A, Al[1:] + two_ds * Bl[1:]])
+        B = np.hstack([B, Bl[1:]])
+        C = np.hstack([C, Cl[1:]])
+        labels = labels + [f"{lab} (at the interval's end)" for lab in labels]
+    stops = np.flatnonzero(np.isin(sg, path.stops))
+    return PathConstraints(sg, A, B, C, x_hi, labels, x_lab, stops, right["g"], right["q"], limits.torque,
+                           np.linalg.norm(right["pss"], axis=1), kind, (Ar, Br, Cr))
+
+
+# ---------------------------------------------------------------------- reachability
+def _lines(A: NDArray, B: NDArray, C: NDArray, u_scale: float, x_scale: float):
+    """Split rows a u + b x <= c into upper lines u <= r0 + r1 x, lower lines u >= l0 + l1 x, x-bounds."""
+    mag = np.abs(A) * u_scale + np.abs(B) * x_scale + np.abs(C)
+    pos = A > 1e-12 * mag
+    neg = A < -1e-12 * mag
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r0 = np.where(pos, C / A, np.inf)
+        r1 = np.where(pos, -B / A, 0.0)
+        l0 = np.where(neg, C / A, -np.inf)
+        l1 = np.where(neg, -B / A, 0.0)
+        zero = ~(pos | neg)
+        xb_hi = np.where(zero & (B > 0), C / np.where(B > 0, B, 1.0), np.inf).min(axis=1)
+        xb_lo = np.where(zero & (B < 0), C / np.where(B < 0, B, -1.0), -np.inf).max(axis=1)
+    bad = zero & (B == 0) & (C < 0)
+    return r0, r1, l0, l1, xb_hi, xb_lo, bad
+
+
+def _pair_bounds(r0, r1, l0, l1):
+    """x-interval where every lower line lies below every upper line, per row of the arrays."""
+    d = l1[:, :, None] - r1[:, None, :]
+    e = r0[:, None, :] - l0[:, :, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        q = e / d
+    hi = np.where(d > 0, q, np.inf).reshape(d.shape[0], -1).min(axis=1)
+    lo = np.where(d < 0, q, -np.inf).reshape(d.shape[0], -1).max(axis=1)
+    flat = (d == 0) & (e < 0)
+    return hi, lo, flat.reshape(d.shape[0], -1).any(axis=1)
+
+
+def _compact(r0, r1, l0, l1):
+    """Drop the columns that are inactive at every grid point."""
+    keep_u = np.isfinite(r0).any(axis=0)
+    keep_l = np.isfinite(l0).any(axis=0)
+    return r0[:, keep_u], r1[:, keep_u], l0[:, keep_l], l1[:, keep_l]
+
+
+def time_optimal(path: Path, model: Any, limits: Limits, accel_limit: str = "norm", n: int = 1000,
+                 *, s: ArrayLike | None = None, scheme: str = "interpolation",
+                 constraints: PathConstraints | None = None) -> NodeTiming:
+    """Time-optimal parameterisation of ``path`` by reachability analysis (TOPP-RA).
+
+    Backward pass: the controllable sets ``K_i = [lo_i, hi_i]`` of x_i from which the
+    next controllable set, and finally rest at the end, can be reached; each is the
+    projection on x of the polygon of limits at i intersected with
+    ``lo_{i+1} <= x + 2 ds u <= hi_{i+1}``, found exactly from the crossings of the
+    polygon's lower and upper lines. Forward pass: from rest, the largest admissible u
+    that stays controllable. The plate is at rest at every stop of the path.
+
+    Parameters
+    ----------
+    path : Path
+    model : DeltaModel
+    limits : Limits
+    accel_limit : {"norm", "tangential", "axis"}
+        Kind of the acceleration limit; ``norm`` (the default) bounds the full
+        Cartesian acceleration, centripetal part included.
+    n : int
+        Grid size (default 1000) when ``s`` is not given.
+    s : array_like, optional
+        The grid; see :func:`path_constraints`.
+    scheme : {"interpolation", "collocation"}
+    constraints : PathConstraints, optional
+        Pre-assembled constraints (then path, model, limits and grid are not used).
+
+    Returns
+    -------
+    NodeTiming
+        With ``info`` holding the controllable sets, the solve time and the grid.
+
+    Raises
+    ------
+    InfeasibleLimitsError
+        Where the limits cannot be met, with the limits that conflict there.
+    """
+    t0 = time.perf_counter()
+    pc = constraints if constraints is not None else path_constraints(
+        path, model, limits, accel_limit, s=s, n=n, scheme=scheme)
+    t_assembled = time.perf_counter()
+    sg = pc.s
+    N = sg.size
+    ds2 = 2.0 * np.diff(sg)
+    x_scale = float(np.max(pc.x_hi[np.isfinite(pc.x_hi)], initial=1.0))
+    r0, r1, l0, l1, xb_hi, xb_lo, bad = _lines(pc.A, pc.B, pc.C, limits.a_max, x_scale)
+    r0, r1, l0, l1 = _compact(r0, r1, l0, l1)
+    if bad.any():
+        i = int(np.argmax(bad.any(axis=1)))
+        _fail(pc, i, "a limit is violated whatever the motion", path)
+    p_hi, p_lo, flat = _pair_bounds(r0, r1, l0, l1)
+    hi_static = np.minimum.reduce([pc.x_hi[:-1], xb_hi, p_hi])
+    lo_static = np.maximum.reduce([np.zeros(N - 1), xb_lo, p_lo])
+    hi_static[flat] = -np.inf
+    is_stop = np.zeros(N, dtype=bool)
+    is_stop[pc.stops] = True
+
+    # Backward pass (controllable sets).
+    hi = np.empty(N)
+    lo = np.empty(N)
+    hi[-1] = 0.0 if is_stop[-1] else pc.x_hi[-1]
+    lo[-1] = 0.0
+    for i in range(N - 2, -1, -1):
+        k = ds2[i]
+        # static lower line vs dynamic upper line  u <= (hi' - x)/k
+        d1 = k * l1[i] + 1.0
+        e1 = hi[i + 1] - k * l0[i]
+        # dynamic lower line u >= (lo' - x)/k vs static upper lines
+        d2 = -1.0 - k * r1[i]
+        e2 = k * r0[i] - lo[i + 1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            q1 = e1 / d1
+            q2 = e2 / d2
+        h = min(hi_static[i], np.min(q1, where=d1 > 0, initial=np.inf), np.min(q2, where=d2 > 0, initial=np.inf))
+        lw = max(lo_static[i], np.max(q1, where=d1 < 0, initial=-np.inf), np.max(q2, where=d2 < 0, initial=-np.inf))
+        if is_stop[i]:
+            h = min(h, 0.0)
+        if not h >= lw - 1e-12 * x_scale:
+            _fail(pc, i, "no admissible speed there leads on to the end of the path", path, lo=lw, hi=h)
+        hi[i], lo[i] = h, min(lw, h)
+    if lo[0] > 1e-12 * x_scale:
+        _fail(pc, 0, "the plate cannot start from rest", path, lo=lo[0], hi=hi[0])
+
+    # Forward pass (greedy).
+    x = np.empty(N)
+    x[0] = 0.0
+    for i in range(N - 1):
+        k = ds2[i]
+        u = min(np.min(r0[i] + r1[i] * x[i]), (hi[i + 1] - x[i]) / k)
+        x[i + 1] = min(max(x[i] + k * u, lo[i + 1], 0.0), hi[i + 1])
+    t_solved = time.perf_counter()
+    info = {
+        "grid_points": N, "scheme": scheme, "accel_limit": accel_limit,
+        "controllable_hi": hi, "controllable_lo": lo,
+        "assembly_time": t_assembled - t0, "solve_time": t_solved - t_assembled,
+        "total_time": t_solved - t0,
+    }
+    return NodeTiming(sg, x, law="optimal", info=info)
+
+
+def _fail(pc: PathConstraints, i: int, why: str, path: Path, lo: float | None = None, hi: float | None = None) -> None:
+    s = pc.s[i]
+    p = path.evaluate(np.array([s]))[0][0]
+    where = f"s = {s:.6g} m, x = ({p[0]:.4g}, {p[1]:.4g}, {p[2]:.4g}) m"
+    parts = [f"the limits cannot be met at {where}: {why}"]
+    if lo is not None and hi is not None:
+        parts.append(f"(needs sd^2 >= {lo:.4g} but at most {max(hi, 0):.4g} m^2/s^2 is admissible)")
+    # Name the limits in conflict at rest there.
+    A, B, C = pc.A[min(i, pc.A.shape[0] - 1)], pc.B[min(i, pc.B.shape[0] - 1)], pc.C[min(i, pc.C.shape[0] - 1)]
+    viol = [pc.labels[j] for j in range(A.size) if A[j] == 0 and C[j] < 0]
+    lower = [(C[j] / A[j], pc.labels[j]) for j in range(A.size) if A[j] < 0]
+    upper = [(C[j] / A[j], pc.labels[j]) for j in range(A.size) if A[j] > 0]
+    if lower and upper:
+        lmax, upmin = max(lower), min(upper)
+        if lmax[0] > upmin[0]:
+            parts.append(f"at rest, '{lmax[1]}' needs sdd >= {lmax[0]:.4g} m/s^2 while '{upmin[1]}' "
+                         f"needs sdd <= {upmin[0]:.4g} m/s^2")
+    if viol:
+        parts.append("violated: " + ", ".join(viol))
+    g = pc.gravity[i]
+    j = int(np.argmax(np.abs(g)))
+    if abs(g[j]) > pc.torque_limit:
+        parts.append(f"gravity alone needs |tau_{j + 1}| = {abs(g[j]):.4g} N m > tau_max = "
+                     f"{pc.torque_limit:.4g} N m there")
+    raise InfeasibleLimitsError("; ".join(parts))
+
+
+def time_optimal_jerk(path: Path, model: Any, limits: Limits, accel_limit: str = "norm", n: int = 1000,
+                      *, pieces_per_second: float = 400.0, optimal: NodeTiming | None = None,
+                      constraints: PathConstraints | None = None) -> JerkTiming:
+    """Time-optimal law with the path jerk bounded, ``|sddd| <= limits.jerk``.
+
+    Each rest-to-rest section of the path (between stops) is a free-final-time optimal
+    control problem with the triple integrator ``d^3 s/dt^3 = j``, j piecewise constant on
+    K equal pieces (``K ~ pieces_per_second * T``), integrated exactly; the limits of
+    :func:`path_constraints` (collocation form, interpolated linearly in s) hold at every
+    knot, and sdd = 0 at rest (the acceleration is continuous). Solved by IPOPT through
+    CasADi, started from the time-optimal law stretched by 15 %. The jerk bound holds
+    exactly on any sampling (|j| is bounded piece by piece).
+
+    Parameters
+    ----------
+    path, model, limits, accel_limit, n
+        As :func:`time_optimal`; ``limits.jerk`` must be finite.
+    pieces_per_second : float
+        Density of the jerk pieces (default 400 per second; on a failure of IPOPT the
+        section is tried again with half as many).
+    optimal : NodeTiming, optional
+        The unbounded time-optimal law (computed when omitted).
+    constraints : PathConstraints, optional
+        Its constraints (computed when omitted).
+
+    Returns
+    -------
+    JerkTiming
+
+    Raises
+    ------
+    ConfigError
+        If ``limits.jerk`` is infinite.
+    InfeasibleLimitsError
+        If IPOPT does not converge on a section.
+    """
+    if not math.isfinite(limits.jerk):
+        raise ConfigError("the optimal-jerk law needs a finite jerk limit ('jerk_limit' of the case)")
+    t_start = time.perf_counter()
+    pc = constraints if constraints is not None else path_constraints(
+        path, model, limits, accel_limit, n=n, scheme="interpolation")
+    opt = optimal if optimal is not None else time_optimal(path, model, limits, accel_limit, constraints=pc)
+    sg = pc.s
+    An, Bn, Cn = pc.node_rows
+    sections = []
+    stats = []
+    for k in range(len(pc.stops) - 1):
+        i0, i1 = int(pc.stops[k]), int(pc.stops[k + 1])
+        norm_rows = [j for j, lab in enumerate(pc.labels[:An.shape[1]]) if lab.startswith("acceleration norm")]
+        others = np.setdiff1d(np.arange(An.shape[1]), norm_rows)
+        kap = pc.kappa[i0:i1 + 1] if norm_rows else None
+        args = (sg[i0:i1 + 1], An[i0:i1 + 1, others], Bn[i0:i1 + 1, others], Cn[i0:i1 + 1, others],
+                pc.x_hi[i0:i1 + 1], kap, opt, float(opt.t[i0]), float(opt.t[i1]), limits)
+        try:
+            sec = _jerk_section(*args, pieces_per_second, k + 1)
+        except InfeasibleLimitsError:
+            sec = _jerk_section(*args, 0.5 * pieces_per_second, k + 1)
+        sections.append(sec)
+        stats.append(sec.pop("stats"))
+    info = {"accel_limit": accel_limit, "sections": stats, "optimal_duration": opt.duration,
+            "total_time": time.perf_counter() - t_start}
+    return JerkTiming(sections, info=info)
+
+
+def _jerk_section(sg: NDArray, An: NDArray, Bn: NDArray, Cn: NDArray, x_hi: NDArray,
+                  kappa: NDArray | None, opt: NodeTiming,
+                  ta: float, tb: float, limits: Limits, pps: float, number: int) -> dict[str, Any]:
+    """One rest-to-rest section of :func:`time_optimal_jerk`."""
+    s0, L = float(sg[0]), float(sg[-1] - sg[0])
+    loc = sg - s0
+    keep = np.isfinite(Cn).all(axis=0) & (np.abs(An).max(axis=0) + np.abs(Bn).max(axis=0) > 0)
+    An, Bn, Cn = An[:, keep], Bn[:, keep], Cn[:, keep]
+    m = An.shape[1]
+    stretch = 1.15
+    T0 = (tb - ta) * stretch
+    K = max(20, int(math.ceil(pps * T0)))
+    lin = "linear"
+    fA = ca.interpolant(f"A{number}", lin, [loc], An.ravel(order="C").tolist())
+    fB = ca.interpolant(f"B{number}", lin, [loc], Bn.ravel(order="C").tolist())
+    fC = ca.interpolant(f"C{number}", lin, [loc], Cn.ravel(order="C").tolist())
+    fX = ca.interpolant(f"X{number}", lin, [loc], np.minimum(x_hi, 1e6).tolist())
+
+    jmax, amax = limits.jerk, limits.a_max
+    opti = ca.Opti()
+    T = opti.variable()
+    S = opti.variable(1, K + 1)
+    V = opti.variable(1, K + 1)
+    Acn = opti.variable(1, K + 1)  # acceleration / a_max
+    Jn = opti.variable(1, K)  # jerk / jerk limit
+    Ac, J = amax * Acn, jmax * Jn
+    h = T / K
+    opti.minimize(T)
+    opti.subject_to(S[1:] == S[:-1] + V[:-1] * h + Ac[:-1] * h**2 / 2 + J * h**3 / 6)
+    opti.subject_to(V[1:] == V[:-1] + Ac[:-1] * h + J * h**2 / 2)
+    opti.subject_to(Acn[1:] == Acn[:-1] + Jn * (h * jmax / amax))
+    opti.subject_to(opti.bounded(-1, Jn, 1))
+    opti.subject_to([S[0] == 0, V[0] == 0, Acn[0] == 0, S[-1] == L, V[-1] == 0, Acn[-1] == 0])
+    opti.subject_to(opti.bounded(0, V, limits.v_max))
+    opti.subject_to(opti.bounded(0.2 * T0 / stretch, T, 10 * T0))
+    Si, Vi, Ai = S[1:-1], V[1:-1], Ac[1:-1]
+    Sc = ca.fmin(ca.fmax(Si, 0), L)
+    Ar, Br, Cr = fA.map(K - 1)(Sc), fB.map(K - 1)(Sc), fC.map(K - 1)(Sc)
+    opti.subject_to(ca.vec((Ar * ca.repmat(Ai, m, 1) + Br * ca.repmat(Vi**2, m, 1) - Cr) / amax) <= 0)
+    opti.subject_to(Vi**2 <= fX.map(K - 1)(Sc))
+    if kappa is not None:  # the norm limit, exactly: sdd^2 + kappa^2 sd^4 <= a_max^2
+        fK = ca.interpolant(f"kappa{number}", lin, [loc], kappa.tolist())
+        opti.subject_to(Acn[1:-1] ** 2 + (fK.map(K - 1)(Sc) * Vi**2 / amax) ** 2 <= 1)
+
+    # Initial guess: the time-optimal law, slowed down by the stretch factor.
+    tk = np.linspace(0.0, T0, K + 1)
+    s_g, sd_g, sdd_g, _ = opt.sample(ta + tk / stretch)
+    opti.set_initial(T, T0)
+    opti.set_initial(S, np.clip(s_g - s0, 0, L))
+    opti.set_initial(V, sd_g / stretch)
+    opti.set_initial(Acn, np.clip(sdd_g / stretch**2 / amax, -1, 1))
+    opti.set_initial(Jn, np.clip(np.diff(sdd_g / stretch**2) / (T0 / K) / jmax, -1, 1))
+    opti.solver("ipopt", {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
+                          "ipopt.max_iter": 3000, "ipopt.tol": 1e-9})
+    t0 = time.perf_counter()
+    try:
+        sol = opti.solve()
+    except RuntimeError:
+        status = opti.stats().get("return_status", "unknown")
+        raise InfeasibleLimitsError(
+            f"optimal-jerk: IPOPT did not converge on section {number} (s = {s0:.6g} to "
+            f"{s0 + L:.6g} m): {status}; the jerk limit {jmax:g} m/s^3 may be too low for the other limits"
+        ) from None
+    stats = {"section": number, "pieces": K, "iterations": int(opti.stats()["iter_count"]),
+             "solve_time": time.perf_counter() - t0, "unbounded_duration": tb - ta}
+    Tv = float(sol.value(T))
+    stats["duration"] = Tv
+    return {"h": Tv / K, "s": s0 + np.asarray(sol.value(S)).ravel(), "v": np.asarray(sol.value(V)).ravel(),
+            "a": amax * np.asarray(sol.value(Acn)).ravel(), "j": jmax * np.asarray(sol.value(Jn)).ravel(),
+            "stats": stats}

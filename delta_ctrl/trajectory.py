@@ -1,0 +1,353 @@
+"""Reference trajectories: a path and a time law, sampled at the control period (paper, section 4).
+
+A :class:`Trajectory` carries, on a uniform time grid (1 ms by default, the paper's
+sampling time), the plate motion x, xdot, xddot and the joint motion q, qdot, qddot
+obtained through the inverse kinematics and the Jacobian:
+``qdot = J^-1 xdot``, ``qddot = J^-1 (xddot - Jdot qdot)``, and the feed-forward torque
+of the nominal inverse dynamics, eq. (1) with w = 0: ``tau = M qddot + C qdot + G``.
+It is the reference ``q_d, qdot_d, qddot_d`` of the controllers (10)-(14) and the
+``x_d`` of the RMSE (34)-(35).
+
+The paper's two cases (section 4) are shipped as ``configs/case1.toml`` and
+``configs/case2.toml``; :func:`case_trajectory` builds either on the paper's path with any
+time law.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path as FilePath
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .config import check_number_fields, check_positive, load_dataclass
+from .errors import ConfigError
+from .model import DeltaModel
+from .paths import Path, paper_path
+from .timelaws import (
+    ACCEL_LIMIT_KINDS,
+    Limits,
+    PathTiming,
+    paper_timing,
+    time_optimal,
+    time_optimal_jerk,
+)
+
+__all__ = ["Trajectory", "CaseSpec", "LAWS", "load_case", "case_file", "case_limits",
+           "build_trajectory", "make_trajectory", "case_trajectory"]
+
+#: The time laws.
+LAWS: tuple[str, ...] = ("paper", "optimal", "optimal-jerk")
+
+#: Order of the quantities in :meth:`Trajectory.peaks` and the CLI.
+PEAK_UNITS: dict[str, str] = {
+    "speed": "m/s",
+    "accel_tangential": "m/s^2",
+    "accel_norm": "m/s^2",
+    "accel_axis": "m/s^2",
+    "joint_speed": "rad/s",
+    "torque": "N m",
+    "jerk_path": "m/s^3",
+}
+
+
+@dataclass(frozen=True)
+class CaseSpec:
+    """One experiment of the paper: its limits (a ``[case]`` table of TOML)."""
+
+    name: str
+    """Label."""
+    v_max: float
+    """Cartesian speed limit [m/s]."""
+    a_max: float
+    """Acceleration limit [m/s^2]."""
+    joint_speed_limit: float
+    """Joint speed limit [rad/s] (an assumption: the paper gives none)."""
+    jerk_limit: float
+    """Path jerk limit [m/s^3] of the optimal-jerk law (an assumption)."""
+    description: str = ""
+    """Free text."""
+
+    def __post_init__(self) -> None:
+        check_number_fields(self, ("v_max", "a_max", "joint_speed_limit", "jerk_limit"))
+        for name, unit in (("v_max", "m/s"), ("a_max", "m/s^2"), ("joint_speed_limit", "rad/s"),
+                           ("jerk_limit", "m/s^3")):
+            check_positive(name, getattr(self, name), unit=unit)
+
+
+def case_file(case: int) -> FilePath:
+    """The shipped file of case 1 or 2."""
+    if isinstance(case, bool) or case not in (1, 2):
+        raise ConfigError(f"case must be 1 or 2, got {case!r}")
+    return FilePath(str(resources.files("delta_ctrl") / "configs" / f"case{case}.toml"))
+
+
+def load_case(path: str | FilePath) -> CaseSpec:
+    """Read a case file (a ``[case]`` table; see ``configs/case1.toml``)."""
+    return load_dataclass(CaseSpec, path, table="case")
+
+
+def case_limits(spec: CaseSpec, torque_limit: float) -> Limits:
+    """The :class:`Limits` of a case, with the robot's joint torque limit [N m]."""
+    return Limits(spec.v_max, spec.a_max, spec.joint_speed_limit, torque_limit, spec.jerk_limit)
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A reference trajectory sampled uniformly at ``dt`` from t = 0 (frozen).
+
+    The last sample is the first at or after the end of the motion (the plate at rest).
+    """
+
+    t: NDArray[np.float64]
+    """(N,) time [s]."""
+    x: NDArray[np.float64]
+    """(N, 3) plate position [m]."""
+    xd: NDArray[np.float64]
+    """(N, 3) plate velocity [m/s]."""
+    xdd: NDArray[np.float64]
+    """(N, 3) plate acceleration [m/s^2]."""
+    q: NDArray[np.float64]
+    """(N, 3) joint angles [rad] (inverse kinematics)."""
+    qd: NDArray[np.float64]
+    """(N, 3) joint speeds [rad/s] (J^-1 xdot)."""
+    qdd: NDArray[np.float64]
+    """(N, 3) joint accelerations [rad/s^2] (J^-1 (xddot - Jdot qdot))."""
+    tau: NDArray[np.float64]
+    """(N, 3) feed-forward torques [N m] (nominal inverse dynamics)."""
+    dt: float
+    """Sampling period [s]."""
+    law: str
+    """Time law: "paper", "optimal" or "optimal-jerk"."""
+    s: NDArray[np.float64]
+    """(N,) arc length [m]."""
+    sd: NDArray[np.float64]
+    """(N,) path speed [m/s]."""
+    sdd: NDArray[np.float64]
+    """(N,) tangential acceleration [m/s^2]."""
+    sddd: NDArray[np.float64]
+    """(N,) path jerk [m/s^3] (0 where the law's acceleration jumps)."""
+    limits: Limits
+    """The limits the law was built for (and is checked against)."""
+    accel_limit: str
+    """Kind of the acceleration limit: tangential, norm or axis."""
+    motion_time: float
+    """Exact duration of the time law [s]."""
+    path_name: str = "path"
+    """Label of the path."""
+    case: str = ""
+    """Label of the case, if any."""
+    info: dict[str, Any] = field(default_factory=dict, compare=False)
+    """Solver facts (grid, solve times, sections)."""
+
+    @property
+    def duration(self) -> float:
+        """Duration of the motion [s] (of the time law, not rounded to dt)."""
+        return self.motion_time
+
+    def peaks(self) -> dict[str, float]:
+        """Peak speed, accelerations (tangential, norm, per axis), joint speed, torque, path jerk."""
+        return {
+            "speed": float(np.max(np.linalg.norm(self.xd, axis=1))),
+            "accel_tangential": float(np.max(np.abs(self.sdd))),
+            "accel_norm": float(np.max(np.linalg.norm(self.xdd, axis=1))),
+            "accel_axis": float(np.max(np.abs(self.xdd))),
+            "joint_speed": float(np.max(np.abs(self.qd))),
+            "torque": float(np.max(np.abs(self.tau))),
+            "jerk_path": float(np.max(np.abs(self.sddd))) if self.law == "optimal-jerk" else math.nan,
+        }
+
+    def limit_of(self, name: str) -> float:
+        """The limit a peak of :meth:`peaks` is compared with (the acceleration limit
+        applies to the kind chosen, but every kind is compared with a_max)."""
+        L = self.limits
+        return {"speed": L.v_max, "accel_tangential": L.a_max, "accel_norm": L.a_max, "accel_axis": L.a_max,
+                "joint_speed": L.joint_speed, "torque": L.torque, "jerk_path": L.jerk}[name]
+
+    def report(self) -> dict[str, dict[str, Any]]:
+        """Each peak with its limit, unit, ratio, and whether the law is bound by it."""
+        out = {}
+        for name, peak in self.peaks().items():
+            lim = self.limit_of(name)
+            binding = {"accel_tangential": "tangential", "accel_norm": "norm", "accel_axis": "axis"}.get(name)
+            applies = binding is None or binding == self.accel_limit
+            if name == "jerk_path":
+                applies = self.law == "optimal-jerk"
+            if self.law == "paper":  # the parabolic profile imposes v_max and a tangential a_max only
+                applies = name in ("speed", "accel_tangential")
+            out[name] = {"peak": peak, "limit": lim, "unit": PEAK_UNITS[name],
+                         "ratio": peak / lim if math.isfinite(lim) else math.nan, "applies": applies}
+        return out
+
+    def plot(self, **kwargs: Any) -> Any:
+        """The trajectory figure (see :func:`delta_ctrl.plotting.plot_trajectories`)."""
+        from .plotting import plot_trajectories  # noqa: PLC0415
+
+        return plot_trajectories([self], **kwargs)
+
+    def columns(self) -> dict[str, NDArray[np.float64]]:
+        """Every sampled quantity as named 1-D columns (for the exports)."""
+        cols: dict[str, NDArray[np.float64]] = {"t": self.t, "s": self.s, "sd": self.sd, "sdd": self.sdd,
+                                                "sddd": self.sddd}
+        for name in ("x", "xd", "xdd", "q", "qd", "qdd", "tau"):
+            arr = getattr(self, name)
+            for k in range(3):
+                cols[f"{name}{k + 1}" if name not in ("x", "xd", "xdd") else f"{name}_{'xyz'[k]}"] = arr[:, k]
+        return cols
+
+    def to_csv(self, path: str | FilePath) -> FilePath:
+        """Write the samples as CSV (one header line, SI units), atomically; return the path."""
+        cols = self.columns()
+        data = np.column_stack(list(cols.values()))
+        header = ",".join(cols)
+        return _atomic_write(path, lambda fh: np.savetxt(fh, data, delimiter=",", header=header,
+                                                         comments="", fmt="%.10g"))
+
+    def to_npz(self, path: str | FilePath) -> FilePath:
+        """Write the arrays and the metadata as NPZ, atomically; return the path."""
+        arrays = {k: getattr(self, k) for k in ("t", "x", "xd", "xdd", "q", "qd", "qdd", "tau", "s", "sd", "sdd", "sddd")}
+        meta = {"dt": self.dt, "law": self.law, "accel_limit": self.accel_limit, "duration": self.duration,
+                "v_max": self.limits.v_max, "a_max": self.limits.a_max, "joint_speed": self.limits.joint_speed,
+                "torque": self.limits.torque, "jerk": self.limits.jerk, "case": self.case, "path": self.path_name}
+        return _atomic_write(path, lambda fh: np.savez(fh, **arrays, **{k: np.asarray(v) for k, v in meta.items()}),
+                             binary=True)
+
+
+def _atomic_write(path: str | FilePath, writer: Any, binary: bool = False) -> FilePath:
+    target = FilePath(path)
+    parent = target.parent if str(target.parent) else FilePath(".")
+    if not parent.is_dir():
+        raise ConfigError(f"cannot write {target}: directory {parent} does not exist")
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=parent)
+    try:
+        with os.fdopen(fd, "wb" if binary else "w") as fh:
+            writer(fh)
+        os.replace(tmp, target)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return target
+
+
+def build_trajectory(path: Path, timing: PathTiming, model: DeltaModel, limits: Limits, accel_limit: str,
+                     *, dt: float = 1e-3, law: str | None = None, case: str = "") -> Trajectory:
+    """Sample a time law on a path at period ``dt``, in Cartesian and joint space.
+
+    Parameters
+    ----------
+    path : Path
+    timing : PathTiming
+        The time law s(t).
+    model : DeltaModel
+    limits : Limits
+        Recorded on the trajectory, for its report.
+    accel_limit : str
+        Kind of the acceleration limit, recorded likewise.
+    dt : float
+        Sampling period [s] (default 1 ms).
+    law : str, optional
+        Label; ``timing.law`` when omitted.
+    case : str, optional
+        Label of the case.
+
+    Raises
+    ------
+    WorkspaceError
+        If a sample is unreachable or near a singularity.
+    """
+    check_positive("dt", dt, unit="s")
+    n = int(math.ceil(timing.duration / dt - 1e-9)) + 1
+    t = dt * np.arange(n)
+    s, sd, sdd, sddd = timing.sample(t)
+    x, ps, pss = path.evaluate(s)
+    xd = ps * sd[:, None]
+    xdd = ps * sdd[:, None] + pss * (sd * sd)[:, None]
+    q = model.check_x_batch(x)
+    J = model.batch("jacobian", q, check=False)
+    qd = np.linalg.solve(J, xd[:, :, None])[:, :, 0]
+    Jd = model.batch("jacobian_dot", q, qd, check=False)
+    qdd = np.linalg.solve(J, (xdd - np.einsum("nij,nj->ni", Jd, qd))[:, :, None])[:, :, 0]
+    tau = model.batch("inverse_dynamics", q, qd, qdd, check=False)
+    return Trajectory(t=t, x=x, xd=xd, xdd=xdd, q=q, qd=qd, qdd=qdd, tau=tau, dt=float(dt),
+                      law=law or timing.law, s=s, sd=sd, sdd=sdd, sddd=sddd, limits=limits,
+                      accel_limit=accel_limit, motion_time=float(timing.duration), path_name=path.name,
+                      case=case, info=dict(getattr(timing, "info", {})))
+
+
+def make_trajectory(path: Path, limits: Limits, law: str = "optimal", accel_limit: str = "norm", *,
+                    model: DeltaModel | None = None, dt: float = 1e-3, n: int = 1000,
+                    case: str = "") -> Trajectory:
+    """Build the trajectory of ``path`` under ``limits`` with time law ``law``.
+
+    Parameters
+    ----------
+    path : Path
+    limits : Limits
+    law : {"paper", "optimal", "optimal-jerk"}
+        ``paper``: the parabolic profile per segment with (v_max, a_max), whatever the
+        other limits (its report says which it breaks); the others time-optimal.
+    accel_limit : {"norm", "tangential", "axis"}
+        Kind of acceleration limit of the optimal laws (and of the report).
+    model : DeltaModel, optional
+        The paper's robot when omitted.
+    dt : float
+        Sampling period [s].
+    n : int
+        Grid size of the optimal laws.
+    case : str
+        Label.
+    """
+    if law not in LAWS:
+        raise ConfigError(f"law must be one of {', '.join(LAWS)}, got {law!r}")
+    if accel_limit not in ACCEL_LIMIT_KINDS:
+        raise ConfigError(f"accel_limit must be one of {', '.join(ACCEL_LIMIT_KINDS)}, got {accel_limit!r}")
+    mdl = model if model is not None else DeltaModel()
+    path.check_workspace(mdl)
+    if law == "paper":
+        timing: PathTiming = paper_timing(path, limits.v_max, limits.a_max)
+    elif law == "optimal":
+        timing = time_optimal(path, mdl, limits, accel_limit, n=n)
+        return build_trajectory(path, timing, mdl, limits, accel_limit, dt=dt, law=law, case=case)
+    else:
+        jt = time_optimal_jerk(path, mdl, limits, accel_limit, n=n)
+        # Its limits hold at the knots of the jerk pieces; between them (and where the
+        # curvature jumps) they may be exceeded a little: slow the law down uniformly until
+        # every limit holds on the samples (jerk / c^3, accelerations / c^2, speeds / c).
+        for _ in range(8):
+            tr = build_trajectory(path, jt, mdl, limits, accel_limit, dt=dt, law=law, case=case)
+            worst = max(v["ratio"] for v in tr.report().values() if v["applies"] and math.isfinite(v["ratio"]))
+            if worst <= 1.0 + 1e-9:
+                return tr
+            jt = jt.slowed(math.sqrt(worst) * (1.0 + 1e-4))
+        return tr
+    return build_trajectory(path, timing, mdl, limits, accel_limit, dt=dt, law=law, case=case)
+
+
+def case_trajectory(case: int, law: str = "paper", accel_limit: str = "norm", *,
+                    model: DeltaModel | None = None, dt: float = 1e-3, path: Path | None = None) -> Trajectory:
+    """The trajectory of the paper's case 1 or 2 (section 4) on the paper's path.
+
+    Parameters
+    ----------
+    case : {1, 2}
+    law : {"paper", "optimal", "optimal-jerk"}
+    accel_limit : {"norm", "tangential", "axis"}
+    model : DeltaModel, optional
+        The paper's robot when omitted; its ``torque_limit`` is the torque limit.
+    dt : float
+        Sampling period [s] (default 1 ms).
+    path : Path, optional
+        Another path under the case's limits (default :func:`paper_path`).
+    """
+    spec = load_case(case_file(case))
+    mdl = model if model is not None else DeltaModel()
+    limits = case_limits(spec, mdl.params.torque_limit)
+    return make_trajectory(path if path is not None else paper_path(), limits, law, accel_limit,
+                           model=mdl, dt=dt, case=spec.name)

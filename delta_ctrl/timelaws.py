@@ -34,7 +34,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .config import check_number_fields, check_positive
+from .config import check_positive
 from .errors import ConfigError, DeltaCtrlError
 from .paths import Path
 

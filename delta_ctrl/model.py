@@ -42,6 +42,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import WorkspaceError
+from .numeric import evaluate_dense, jit_options
 from .params import DeltaParams
 
 __all__ = ["DeltaModel", "ModelFunctions", "ARM_AZIMUTHS", "HOME_POSITION"]
@@ -51,6 +52,9 @@ ARM_AZIMUTHS: tuple[float, float, float] = (0.0, 2.0 * math.pi / 3.0, 4.0 * math
 
 #: The home position of the plate [m] (DESIGN.md, the ``model`` command).
 HOME_POSITION: tuple[float, float, float] = (0.0, 0.0, -0.40)
+
+#: Batches smaller than this are evaluated on one thread (starting threads costs more).
+_THREAD_MIN_POINTS = 4096
 
 #: Default lower limit of the normalised kinematic conditioning measures.
 DEFAULT_SINGULARITY_TOLERANCE = 1e-2
@@ -88,6 +92,12 @@ class ModelFunctions:
     """tau = inverse_dynamics(q, qd, qdd) = M qdd + C qd + G."""
     forward_dynamics: ca.Function
     """qdd = forward_dynamics(q, qd, tau) = M^-1 (tau - C qd - G)."""
+    inverse_dynamics_vr: ca.Function
+    """tau = inverse_dynamics_vr(q, qd, qdd): the same, built through the velocity relation."""
+    forward_dynamics_vr: ca.Function
+    """qdd = forward_dynamics_vr(q, qd, tau): the same, built through the velocity relation
+    A xdot = B qdot instead of AD (about a quarter of the operations; equal to
+    ``forward_dynamics`` to round-off, which the tests check)."""
     conditioning: ca.Function
     """(disc, kappa_A, kappa_B) = conditioning(q): see :meth:`DeltaModel.conditioning`."""
     ik_conditioning: ca.Function
@@ -218,6 +228,26 @@ class DeltaModel:
         tau_id = M @ qdd + C @ qd + G
         qdd_fd = ca.solve(M, tau - C @ qd - G)
 
+        # The same dynamics through the velocity relation, without AD (about 4x fewer
+        # operations; the simulator's plant uses it): J = A^-1 B and, differentiating
+        # A xdot = B qdot, Jdot qdot = A^-1 beta with
+        # beta_i = Bdot_ii qdot_i - Adot_i xdot, Adot_i = (xdot - c_i' qdot_i)^T,
+        # Bdot_ii = Adot_i c_i' + (x - c_i) . c_i'' qdot_i; G by the chain rule.
+        J_vr = ca.solve(A, ca.diag(b_diag))
+        xd_vr = J_vr @ qd
+        beta = []
+        for i in range(3):
+            ddc = ca.jacobian(dc[i], q[i])
+            a_dot = xd_vr - dc[i] * qd[i]
+            b_dot = ca.dot(a_dot, dc[i]) + ca.dot(rows[i], ddc) * qd[i]
+            beta.append(b_dot * qd[i] - ca.dot(a_dot, xd_vr))
+        bias_vr = ca.solve(A, ca.vertcat(*beta))
+        M_vr = I_b * ca.SX.eye(3) + m_nt * (J_vr.T @ J_vr)
+        G_vr = -g * la * ca.cos(q) * (0.5 * p.upper_arm_mass + p.elbow_lumped_mass) + g * m_nt * J_vr[2, :].T
+        h_vr = m_nt * (J_vr.T @ bias_vr) + G_vr
+        qdd_vr = ca.cse(ca.solve(M_vr, tau - h_vr))
+        tau_vr = ca.cse(M_vr @ qdd + h_vr)
+
         F = ca.Function
         return ModelFunctions(
             fk=F("fk", [q], [x_fk], ["q"], ["x"]),
@@ -231,6 +261,8 @@ class DeltaModel:
             kinetic_energy=F("kinetic_energy", [q, qd], [T], ["q", "qd"], ["T"]),
             inverse_dynamics=F("inverse_dynamics", [q, qd, qdd], [tau_id], ["q", "qd", "qdd"], ["tau"]),
             forward_dynamics=F("forward_dynamics", [q, qd, tau], [qdd_fd], ["q", "qd", "tau"], ["qdd"]),
+            inverse_dynamics_vr=F("inverse_dynamics_vr", [q, qd, qdd], [tau_vr], ["q", "qd", "qdd"], ["tau"]),
+            forward_dynamics_vr=F("forward_dynamics_vr", [q, qd, tau], [qdd_vr], ["q", "qd", "tau"], ["qdd"]),
             conditioning=F(
                 "conditioning", [q], [disc / (lb * lb), kappa_a, kappa_b],
                 ["q"], ["disc", "kappa_A", "kappa_B"],
@@ -409,7 +441,7 @@ class DeltaModel:
             try:
                 fn = ca.Function(
                     expr_fn.name() + "_jit", expr_fn.sx_in(), expr_fn.call(expr_fn.sx_in()),
-                    {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"], "verbose": False}},
+                    jit_options(),
                 )
             except RuntimeError as exc:  # no working C compiler: stay on the virtual machine
                 warnings.warn(f"delta_ctrl: JIT compilation unavailable ({exc}); using the CasADi VM")
@@ -434,7 +466,8 @@ class DeltaModel:
         key = (name + ("#checked" if checked else ""), int(n))
         fn = self._mapped.get(key)
         if fn is None:
-            fn = self._compiled(key[0]).map(int(n), "thread", _threads())
+            parallel = "thread" if n >= _THREAD_MIN_POINTS else "serial"
+            fn = self._compiled(key[0]).map(int(n), parallel, _threads())
             self._mapped[key] = fn
         return fn
 
@@ -467,7 +500,7 @@ class DeltaModel:
                 i = int(np.argmax(bad))
                 raise WorkspaceError(f"point {i}: argument {k + 1} = {_fmt(a[i])} is not finite")
         fn = self.mapped(name, n, checked=check)
-        res = _evaluate_dense(fn, arrays)
+        res = evaluate_dense(fn, arrays)
         n_out = getattr(self.functions, name).n_out()
         if check:
             diag = res[n_out:]
@@ -484,6 +517,20 @@ class DeltaModel:
                 prefix = f"x = {_fmt(arrays[0][i])} m: " if name == "ik" else ""
                 raise WorkspaceError(f"point {i}: {prefix}{problem}")
         return _unstack(res[0], n)
+
+    def find_invalid_q(self, Q: ArrayLike) -> tuple[int, str] | None:
+        """The first row of ``Q`` that is not a valid configuration, and why; None if all are.
+
+        Like :meth:`check_q_batch`, without raising: for callers (the simulator) that
+        report the problem in their own terms. Rows that are not finite count as invalid.
+        """
+        Qa = np.atleast_2d(np.asarray(Q, dtype=float))
+        bad = ~np.all(np.isfinite(Qa), axis=1)
+        if bad.any():
+            i = int(np.argmax(bad))
+            return i, f"q = {_fmt(Qa[i])} rad is not finite"
+        diag = evaluate_dense(self.mapped("conditioning", Qa.shape[0]), [Qa])
+        return self._q_batch_problem(Qa, *diag)
 
     def _q_batch_problem(
         self, Q: NDArray[np.float64], disc: NDArray[np.float64], ka: NDArray[np.float64], kb: NDArray[np.float64]
@@ -526,27 +573,6 @@ def _jit_default() -> bool:
     if os.environ.get("DELTA_CTRL_JIT", "1").strip() in ("0", "false", "no", "off"):
         return False
     return shutil.which(os.environ.get("CC", "gcc")) is not None or shutil.which("cc") is not None
-
-
-def _evaluate_dense(fn: ca.Function, arrays: list[NDArray[np.float64]]) -> list[NDArray[np.float64]]:
-    """Evaluate a mapped Function on (N, k) arrays through raw buffers (no DM copies).
-
-    CasADi stores matrices column-major, so a k x N input is the C-ordered (N, k)
-    array as it is, and each rows x cols output is returned here as its transpose view.
-    """
-    buf, evaluate = fn.buffer()
-    inputs = [np.ascontiguousarray(a) for a in arrays]
-    for i, a in enumerate(inputs):
-        buf.set_arg(i, memoryview(a))
-    outs = []
-    for i in range(fn.n_out()):
-        if not fn.sparsity_out(i).is_dense():
-            raise RuntimeError(f"output {i} of {fn.name()} is sparse")  # pragma: no cover
-        o = np.empty((fn.size2_out(i), fn.size1_out(i)))
-        buf.set_res(i, memoryview(o))
-        outs.append(o)
-    evaluate()
-    return [o.T for o in outs]
 
 
 def _unstack(out: NDArray[np.float64], n: int) -> NDArray[np.float64]:

@@ -182,6 +182,20 @@ def test_inverse_dynamics_inverts_forward_dynamics(model: DeltaModel, x, qd, tau
     np.testing.assert_allclose(model.inverse_dynamics(q, qd, qdd), tau, rtol=0, atol=1e-11)
 
 
+@SETTINGS
+@given(x=workspace_points(), qd=joint_rates(), tau=st.lists(st.floats(-3.5, 3.5), min_size=3, max_size=3).map(np.array))
+def test_velocity_relation_dynamics_equal_the_ad_dynamics(model: DeltaModel, x, qd, tau) -> None:
+    # Two derivations of the same model: AD through the closed-form FK, and the
+    # differentiated velocity relation A xdot = B qdot with G by the chain rule.
+    q = model.ik(x)
+    f = model.functions
+    qdd = np.asarray(f.forward_dynamics(q, qd, tau)).ravel()
+    qdd_vr = np.asarray(f.forward_dynamics_vr(q, qd, tau)).ravel()
+    np.testing.assert_allclose(qdd_vr, qdd, rtol=1e-10, atol=1e-10)
+    tau_vr = np.asarray(f.inverse_dynamics_vr(q, qd, qdd)).ravel()
+    np.testing.assert_allclose(tau_vr, tau, rtol=0, atol=1e-11)
+
+
 def test_gravity_is_gradient_of_potential_by_differences(model: DeltaModel, rng: np.random.Generator) -> None:
     for x in _cylinder(rng, 20):
         q = model.ik(x)

@@ -1,0 +1,178 @@
+"""The simulated robot: the model plus a named mismatch and sensor preset.
+
+The plant integrates the paper's eq. (1), ``M(q) qdd + C(q, qd) qd + G(q) + w(t) = tau``,
+for a *true* robot that differs from the controller's nominal model (eq. (2)) by the
+preset's payload and mass errors, with joint friction, torque saturation, an encoder,
+a velocity estimate and a computation delay on the way:
+
+- friction (joint side): ``tau_f = b qd + f_c tanh(qd / v_s)`` (viscous, smoothed Coulomb);
+- saturation: the applied torque is clipped to +-tau_max;
+- encoder: ``q_m = Delta round(q / Delta)``, ``Delta = 2 pi / counts`` (counts per joint
+  revolution, i.e. motor counts times the gear ratio);
+- velocity: the difference of successive q_m over the sample time, through a
+  first-order low-pass filter of cut-off f_c, ``v_k = a v_(k-1) + (1 - a) (q_m,k - q_m,k-1) / T``
+  with ``a = exp(-2 pi f_c T)``;
+- delay: the torque computed at sample k is applied from sample k + 1 on;
+- disturbance: ``w_i(t) = A sin(2 pi f t + 2 pi (i - 1) / 3)``, optional.
+
+Presets live in ``delta_ctrl/configs/plant_<name>.toml``: ``nominal`` (the plant is the
+model, ideal sensors, no delay, no saturation) and ``lab`` (a small belt-driven Delta
+as in the paper's experiments; every value is documented in the file).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import casadi as ca
+
+from .config import check_number_fields, load_dataclass
+from .errors import ConfigError
+from .params import DeltaParams
+
+__all__ = ["PlantSpec", "load_plant", "PLANT_PRESETS", "plant_file"]
+
+#: The shipped presets.
+PLANT_PRESETS: tuple[str, ...] = ("nominal", "lab")
+
+_MASS_FIELDS = {
+    "plate_mass_error": "plate_mass",
+    "upper_arm_mass_error": "upper_arm_mass",
+    "forearm_mass_error": "forearm_mass",
+    "elbow_mass_error": "elbow_mass",
+    "motor_inertia_error": "motor_inertia",
+}
+
+
+@dataclass(frozen=True)
+class PlantSpec:
+    """One simulated robot: mismatch against the nominal model, and the sensor chain.
+
+    Validation raises :class:`~delta_ctrl.errors.ConfigError` naming the field:
+    relative errors > -1, non-negative friction, payload, counts, cut-off and
+    disturbance, a delay of 0 or 1 sample.
+    """
+
+    name: str
+    """Preset name, printed in reports."""
+    description: str = ""
+    """One line on what the preset stands for."""
+    payload_mass: float = 0.0
+    """[kg] payload on the plate that the nominal model does not know."""
+    plate_mass_error: float = 0.0
+    """[-] relative error of the true plate mass against the model's."""
+    upper_arm_mass_error: float = 0.0
+    """[-] relative error of the true upper-arm mass."""
+    forearm_mass_error: float = 0.0
+    """[-] relative error of the true forearm mass."""
+    elbow_mass_error: float = 0.0
+    """[-] relative error of the true elbow mass."""
+    motor_inertia_error: float = 0.0
+    """[-] relative error of the true rotor inertia."""
+    viscous_friction: float = 0.0
+    """b [N m s/rad] joint-side viscous friction."""
+    coulomb_friction: float = 0.0
+    """f_c [N m] joint-side Coulomb friction."""
+    friction_smoothing: float = 0.05
+    """v_s [rad/s] velocity scale of the smoothed Coulomb term tanh(qd / v_s)."""
+    saturate: bool = False
+    """Clip the applied torque to the robot's ``torque_limit``."""
+    encoder_counts: int = 0
+    """Counts per joint revolution of the encoder; 0 for exact position measurement."""
+    velocity_filter_hz: float = 0.0
+    """f_c [Hz] of the velocity filter; 0 measures the true velocity (ideal sensor)."""
+    delay_samples: int = 0
+    """Computation delay, 0 or 1 sample."""
+    disturbance_amplitude: float = 0.0
+    """A [N m] of the external disturbance w(t)."""
+    disturbance_frequency: float = 0.0
+    """f [Hz] of the external disturbance w(t)."""
+
+    def __post_init__(self) -> None:
+        check_number_fields(self, [f for f in _MASS_FIELDS] + [
+            "payload_mass", "viscous_friction", "coulomb_friction", "friction_smoothing",
+            "velocity_filter_hz", "disturbance_amplitude", "disturbance_frequency",
+        ])
+        for f in _MASS_FIELDS:
+            if not getattr(self, f) > -1.0:
+                raise ConfigError(f"plant '{self.name}': '{f}' must be > -1, got {getattr(self, f)!r}")
+        for f in ("payload_mass", "viscous_friction", "coulomb_friction", "velocity_filter_hz",
+                  "disturbance_amplitude", "disturbance_frequency", "encoder_counts"):
+            if getattr(self, f) < 0:
+                raise ConfigError(f"plant '{self.name}': '{f}' must be >= 0, got {getattr(self, f)!r}")
+        if not self.friction_smoothing > 0:
+            raise ConfigError(f"plant '{self.name}': 'friction_smoothing' must be > 0, got {self.friction_smoothing!r}")
+        if self.delay_samples not in (0, 1):
+            raise ConfigError(f"plant '{self.name}': 'delay_samples' must be 0 or 1, got {self.delay_samples!r}")
+
+    @property
+    def ideal_sensors(self) -> bool:
+        """True when q and qd are measured exactly."""
+        return self.encoder_counts == 0 and self.velocity_filter_hz == 0
+
+    def true_params(self, nominal: DeltaParams) -> DeltaParams:
+        """The true robot: ``nominal`` with the preset's payload and mass errors."""
+        changes = {p: getattr(nominal, p) * (1.0 + getattr(self, f)) for f, p in _MASS_FIELDS.items()}
+        return nominal.replace(payload_mass=nominal.payload_mass + self.payload_mass, **changes)
+
+    def friction(self, qd: ca.SX) -> ca.SX:
+        """Joint friction torque [N m] opposing the motion: ``b qd + f_c tanh(qd / v_s)``."""
+        return self.viscous_friction * qd + self.coulomb_friction * ca.tanh(qd / self.friction_smoothing)
+
+    @property
+    def encoder_resolution(self) -> float:
+        """Delta [rad]: one encoder count (0 for exact measurement)."""
+        return 2.0 * math.pi / self.encoder_counts if self.encoder_counts else 0.0
+
+    def measure(self, q: ca.SX, offset: ca.SX | float = 0.0) -> ca.SX:
+        """The encoder reading of q [rad]: exact, or rounded to the nearest count.
+
+        ``offset`` [rad], in [0, Delta), is where the encoder's count boundaries lie
+        relative to the joint's zero (arbitrary on a real robot; :meth:`Simulator.ensemble`
+        draws it at random).
+        """
+        if self.encoder_counts == 0:
+            return q
+        step = self.encoder_resolution
+        return step * ca.floor((q - offset) / step + 0.5) + offset
+
+    def filter_coefficient(self, dt: float) -> float:
+        """a = exp(-2 pi f_c T) of the velocity filter (0 without filter: the plain difference)."""
+        return math.exp(-2.0 * math.pi * self.velocity_filter_hz * dt) if self.velocity_filter_hz > 0 else 0.0
+
+    def disturbance(self, t: ca.SX | float) -> ca.SX:
+        """w(t) [N m], one phase-shifted sine per joint."""
+        w = 2.0 * math.pi * self.disturbance_frequency
+        return self.disturbance_amplitude * ca.vertcat(
+            *[ca.sin(w * t + 2.0 * math.pi * i / 3.0) for i in range(3)]
+        )
+
+
+def plant_file(name: str) -> Path:
+    """The shipped TOML file of preset ``name``."""
+    return Path(str(resources.files("delta_ctrl") / "configs" / f"plant_{name}.toml"))
+
+
+def load_plant(name_or_path: str | Path) -> PlantSpec:
+    """A plant preset by name (``"nominal"``, ``"lab"``) or from a TOML file with a ``[plant]`` table.
+
+    Raises
+    ------
+    ConfigError
+        On an unknown preset name, a malformed file or a value out of range.
+    """
+    text = str(name_or_path)
+    if text in PLANT_PRESETS:
+        path = plant_file(text)
+    elif text.endswith(".toml") or Path(text).exists():
+        path = Path(text)
+    else:
+        raise ConfigError(f"unknown plant {text!r}: a preset ({', '.join(PLANT_PRESETS)}) or a TOML file")
+    try:
+        return load_dataclass(PlantSpec, path, table="plant")
+    except ConfigError as exc:
+        msg = str(exc)
+        raise ConfigError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None

@@ -1,0 +1,546 @@
+"""Sampled-data closed-loop simulation: a controller at 1 kHz with zero-order hold on a plant.
+
+One control period T (default 1 ms, the paper's sampling time) is one step:
+
+1. the encoder reads q_m (:meth:`PlantSpec.measure`), the velocity estimate is updated
+   (filtered difference of q_m, or the true velocity for ideal sensors);
+2. the controller (eqs. (10)-(14), :mod:`delta_ctrl.controllers`) computes tau from
+   q~ = q_d - q_m and q~dot = q_d dot - v;
+3. tau is clipped to +-tau_max (if the plant saturates) and, with a one-sample
+   computation delay, applied from the next sample on;
+4. the plant, eq. (1) of the true robot with friction and the disturbance w (held over
+   the period), is integrated over T by fixed-step RK4 with ``substeps`` sub-steps, the
+   torque held constant (zero-order hold).
+
+The step is one CasADi SX function of (state, reference, parameters), the parameters
+being the gains, phi and a one-hot selection of the law, so that one compiled function
+serves every controller and gain set. Runs are evaluated by a ``mapaccum`` of the step
+over chunks of samples, JIT-compiled to C with the system compiler: no Python per step.
+After each chunk the states are checked; NaN, inf or a configuration that leaves the
+robot's workspace raises :class:`~delta_ctrl.errors.SimulationError` with the time and
+the state. Many runs at once (:meth:`Simulator.run_many`) map the chunk function over
+the runs on two threads.
+
+The number of RK4 sub-steps, :data:`DEFAULT_SUBSTEPS`, comes from the convergence study
+:func:`substep_study` (halving the step changes every RMSE by less than 0.1 %).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol, Sequence
+
+import casadi as ca
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .controllers import LAWS, SWITCHES, ControllerSpec, control_torque, parameter_vector
+from .errors import ConfigError, SimulationError
+from .gains import Gains
+from .metrics import Metrics, tracking_metrics
+from .model import DeltaModel
+from .numeric import evaluate_dense, jit_options
+from .plant import PlantSpec
+
+__all__ = [
+    "DEFAULT_DT",
+    "DEFAULT_SUBSTEPS",
+    "Reference",
+    "SimResult",
+    "Simulator",
+    "substep_study",
+]
+
+#: The paper's sampling time [s].
+DEFAULT_DT = 1e-3
+#: RK4 sub-steps per control period, from :func:`substep_study` (see its docstring).
+DEFAULT_SUBSTEPS = 2
+#: Samples per compiled chunk.
+DEFAULT_CHUNK = 200
+
+#: (law, switch) pairs the compiled step can select at run time.
+_COMBOS: tuple[tuple[str, str], ...] = tuple(
+    (law, sw) for law in LAWS for sw in (SWITCHES if law != "npd" else ("sign",))
+)
+_N_STATE = 15  # q, qd, q_m(previous), v (velocity estimate), tau (computed at the previous sample)
+_N_REF = 9  # q_d, qd_d, w
+_N_PARAM = 13 + len(_COMBOS) + 3  # gains and phi, law selection, encoder offsets
+
+
+class _TrajectoryLike(Protocol):
+    t: NDArray[np.float64]
+    q: NDArray[np.float64]
+    qd: NDArray[np.float64]
+    x: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The desired motion, sampled at the control period.
+
+    Build it from a :class:`~delta_ctrl.trajectory.Trajectory` with
+    :meth:`from_trajectory`, from arrays, or as a set-point with :meth:`hold`.
+    """
+
+    t: NDArray[np.float64]
+    """(N,) sample times [s], uniform."""
+    q: NDArray[np.float64]
+    """(N, 3) desired joint angles q_d [rad]."""
+    qd: NDArray[np.float64]
+    """(N, 3) desired joint rates [rad/s]."""
+    x: NDArray[np.float64]
+    """(N, 3) desired plate positions x_d [m]."""
+
+    def __post_init__(self) -> None:
+        n = len(self.t)
+        for name in ("q", "qd", "x"):
+            a = getattr(self, name)
+            if np.shape(a) != (n, 3):
+                raise ConfigError(f"reference '{name}' must have shape ({n}, 3), got {np.shape(a)}")
+        if n < 2:
+            raise ConfigError(f"a reference needs at least 2 samples, got {n}")
+        steps = np.diff(self.t)
+        if not np.allclose(steps, steps[0], rtol=1e-9, atol=1e-12) or steps[0] <= 0:
+            raise ConfigError("reference samples must be uniform in time")
+
+    @property
+    def dt(self) -> float:
+        """The sample time [s]."""
+        return float(self.t[1] - self.t[0])
+
+    @classmethod
+    def from_trajectory(cls, traj: _TrajectoryLike) -> "Reference":
+        """The reference of a trajectory (its t, q, qd and x)."""
+        return cls(np.asarray(traj.t, float), np.asarray(traj.q, float),
+                   np.asarray(traj.qd, float), np.asarray(traj.x, float))
+
+    @classmethod
+    def hold(cls, model: DeltaModel, x: ArrayLike, duration: float, dt: float = DEFAULT_DT) -> "Reference":
+        """Hold the plate at ``x`` [m] for ``duration`` [s] (a set-point)."""
+        q = model.ik(x)
+        n = int(round(duration / dt)) + 1
+        return cls(np.arange(n) * dt, np.tile(q, (n, 1)), np.zeros((n, 3)), np.tile(model.fk(q), (n, 1)))
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """One closed-loop run, sampled at the control period.
+
+    Errors follow the paper: ``q~ = q_d - q`` and, in Cartesian space, ``x_d - x``.
+    """
+
+    t: NDArray[np.float64]
+    """(N,) [s]."""
+    q: NDArray[np.float64]
+    """(N, 3) true joint angles [rad]."""
+    qd: NDArray[np.float64]
+    """(N, 3) true joint rates [rad/s]."""
+    tau: NDArray[np.float64]
+    """(N, 3) torque applied to the plant over [t_k, t_k+1) [N m]."""
+    x: NDArray[np.float64]
+    """(N, 3) true plate position fk(q) [m]."""
+    x_d: NDArray[np.float64]
+    """(N, 3) desired plate position [m]."""
+    q_d: NDArray[np.float64]
+    """(N, 3) desired joint angles [rad]."""
+    controller: ControllerSpec
+    """The law and the switching function."""
+    plant: str
+    """The plant preset's name."""
+    gains: Gains
+    """The gains of the run."""
+    info: dict[str, Any] = field(default_factory=dict)
+    """dt, sub-steps and other settings of the run."""
+
+    @property
+    def errors(self) -> NDArray[np.float64]:
+        """(N, 3) Cartesian tracking errors x_d - x [m]."""
+        return self.x_d - self.x
+
+    @property
+    def joint_errors(self) -> NDArray[np.float64]:
+        """(N, 3) joint errors q~ = q_d - q [rad]."""
+        return self.q_d - self.q
+
+    def metrics(self) -> Metrics:
+        """RMSE (34)-(35), maximum error, RMS torque and chattering index of the run."""
+        return tracking_metrics(self.x, self.x_d, self.tau)
+
+    def plot(self, **kwargs: Any) -> Any:
+        """Tracking errors and torques; see :func:`delta_ctrl.plotting.plot_simulation`."""
+        from .plotting import plot_simulation
+
+        return plot_simulation([self], **kwargs)
+
+    def to_npz(self, path: str | Path) -> Path:
+        """Write the series to ``path`` (NPZ), atomically; return the path."""
+        path = Path(path)
+        fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".npz", dir=path.parent or ".")
+        os.close(fd)
+        try:
+            np.savez(
+                tmp, t=self.t, q=self.q, qd=self.qd, tau=self.tau, x=self.x, x_d=self.x_d,
+                q_d=self.q_d, errors=self.errors, law=self.controller.law,
+                switch=self.controller.switch, plant=self.plant,
+            )
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return path
+
+
+_CHUNK_CACHE: dict[tuple, tuple[ca.Function, ca.Function]] = {}
+
+
+class Simulator:
+    """The closed loop of one plant, compiled once and run for any controller and gains.
+
+    Parameters
+    ----------
+    model : DeltaModel
+        The nominal model; the plant's true robot is derived from its parameters.
+    plant : PlantSpec
+        Mismatch, friction and sensor chain (:func:`delta_ctrl.plant.load_plant`).
+    dt : float, optional
+        Control period T [s] (default 1 ms).
+    substeps : int, optional
+        RK4 sub-steps per period (default :data:`DEFAULT_SUBSTEPS`).
+    chunk : int, optional
+        Samples per compiled ``mapaccum`` call.
+    jit : bool, optional
+        Compile to C (default: as the model, i.e. when a C compiler is found).
+    """
+
+    def __init__(
+        self,
+        model: DeltaModel,
+        plant: PlantSpec,
+        *,
+        dt: float = DEFAULT_DT,
+        substeps: int = DEFAULT_SUBSTEPS,
+        chunk: int = DEFAULT_CHUNK,
+        jit: bool | None = None,
+    ) -> None:
+        if not (np.isfinite(dt) and dt > 0):
+            raise ConfigError(f"control period dt must be > 0, got {dt!r} s")
+        if int(substeps) < 1:
+            raise ConfigError(f"substeps must be >= 1, got {substeps!r}")
+        self.model = model
+        self.plant = plant
+        self.dt = float(dt)
+        self.substeps = int(substeps)
+        self.chunk = int(chunk)
+        self.jit = model.jit if jit is None else bool(jit)
+        self.true_params = plant.true_params(model.params)
+        key = (model.params, plant, self.dt, self.substeps, self.chunk, self.jit)
+        if key not in _CHUNK_CACHE:
+            _CHUNK_CACHE[key] = self._build()
+        self.step_function, self.chunk_function = _CHUNK_CACHE[key]
+        self._many: dict[int, ca.Function] = {}
+
+    # ------------------------------------------------------------------ building
+    def _build(self) -> tuple[ca.Function, ca.Function]:
+        plant, dt = self.plant, self.dt
+        fd = DeltaModel(self.true_params, jit=False).functions.forward_dynamics_vr
+        tau_max = self.model.params.torque_limit
+        a = plant.filter_coefficient(dt)
+
+        z = ca.SX.sym("z", _N_STATE)
+        r = ca.SX.sym("r", _N_REF)
+        p = ca.SX.sym("p", _N_PARAM)
+        q, qd, qm_prev, v_prev, tau_prev = (z[3 * i: 3 * i + 3] for i in range(5))
+        q_d, qd_d, w = r[0:3], r[3:6], r[6:9]
+        gains_p, select, offset = p[:13], p[13:13 + len(_COMBOS)], p[13 + len(_COMBOS):]
+
+        qm = plant.measure(q, offset)
+        if plant.ideal_sensors:
+            v = qd
+        else:
+            v = a * v_prev + (1.0 - a) * (qm - qm_prev) / dt
+        e, ed = q_d - qm, qd_d - v
+        tau_c = 0
+        for k, (law, sw) in enumerate(_COMBOS):
+            tau_c = tau_c + select[k] * control_torque(ControllerSpec(law, sw), e, ed, gains_p)
+        if plant.saturate:
+            tau_c = ca.fmin(ca.fmax(tau_c, -tau_max), tau_max)
+        tau_applied = tau_prev if plant.delay_samples == 1 else tau_c
+
+        def rhs(qq: ca.SX, vv: ca.SX) -> tuple[ca.SX, ca.SX]:
+            return vv, fd(qq, vv, tau_applied - plant.friction(vv) - w)
+
+        h = dt / self.substeps
+        qn, vn = q, qd
+        for _ in range(self.substeps):
+            k1 = rhs(qn, vn)
+            k2 = rhs(qn + h / 2 * k1[0], vn + h / 2 * k1[1])
+            k3 = rhs(qn + h / 2 * k2[0], vn + h / 2 * k2[1])
+            k4 = rhs(qn + h * k3[0], vn + h * k3[1])
+            qn, vn = (qn + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]),
+                      vn + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]))
+        outs = ca.cse([ca.vertcat(qn, vn, qm, v, tau_c), tau_applied])
+        step = ca.Function("closed_loop_step", [z, r, p], outs, ["z", "r", "p"], ["z_next", "tau"])
+
+        zs = ca.MX.sym("z0", _N_STATE)
+        rs = ca.MX.sym("R", _N_REF, self.chunk)
+        ps = ca.MX.sym("p", p.numel())
+        acc = step.mapaccum("closed_loop", self.chunk)
+        Z, T = acc(zs, rs, ca.repmat(ps, 1, self.chunk))
+        chunk_fn = ca.Function("closed_loop_chunk", [zs, rs, ps], [Z, T], ["z0", "R", "p"], ["Z", "tau"])
+        if self.jit:
+            opts = jit_options(("-O3", "-march=native"))
+            try:
+                chunk_fn = ca.Function("closed_loop_chunk_c", [zs, rs, ps], chunk_fn.call([zs, rs, ps]), opts)
+                step = ca.Function("closed_loop_step_c", step.sx_in(), step.call(step.sx_in()), opts)
+            except RuntimeError as exc:
+                warnings.warn(f"delta_ctrl: JIT compilation unavailable ({exc}); using the CasADi VM")
+        return step, chunk_fn
+
+    # ------------------------------------------------------------------ running
+    def parameters(
+        self, gains: Gains, spec: ControllerSpec, encoder_offset: ArrayLike | None = None
+    ) -> NDArray[np.float64]:
+        """The run-time parameter vector: gains, phi, the one-hot law selection, encoder offsets."""
+        select = np.zeros(len(_COMBOS))
+        combo = (spec.law, "sign" if spec.law == "npd" else spec.switch)
+        select[_COMBOS.index(combo)] = 1.0
+        offset = np.zeros(3) if encoder_offset is None else np.asarray(encoder_offset, dtype=float)
+        if offset.shape != (3,):
+            raise ConfigError(f"encoder offset must have 3 entries, got shape {offset.shape}")
+        return np.concatenate([parameter_vector(gains, spec.boundary_layer), select, offset])
+
+    def initial_state(self, reference: Reference, encoder_offset: ArrayLike | None = None) -> NDArray[np.float64]:
+        """Start on the reference (at rest, or moving as it does), the motors off before t = 0."""
+        q0, qd0 = reference.q[0], reference.qd[0]
+        offset = ca.DM(np.zeros(3) if encoder_offset is None else np.asarray(encoder_offset, dtype=float))
+        qm0 = np.asarray(ca.DM(self.plant.measure(ca.DM(q0), offset)).full()).ravel()
+        return np.concatenate([q0, qd0, qm0, qd0, np.zeros(3)])
+
+    def encoder_offsets(self, n: int, seed: int = 0) -> NDArray[np.float64]:
+        """``n`` random encoder offsets, uniform in [0, Delta) per joint (zeros for an exact sensor)."""
+        rng = np.random.default_rng(seed)
+        return rng.uniform(0.0, 1.0, (n, 3)) * self.plant.encoder_resolution
+
+    def _inputs(self, reference: Reference, disturbance: ArrayLike | None) -> NDArray[np.float64]:
+        if abs(reference.dt - self.dt) > 1e-12 * max(1.0, self.dt):
+            raise ConfigError(f"reference sampled every {reference.dt:g} s, the controller runs every {self.dt:g} s")
+        n = len(reference.t)
+        if self.plant.disturbance_amplitude > 0:
+            w = np.asarray(ca.DM(self.plant.disturbance(ca.DM(reference.t).T)).full()).T
+        else:
+            w = np.zeros((n, 3))
+        if disturbance is not None:
+            extra = np.asarray(disturbance, dtype=float)
+            if extra.shape != (n, 3):
+                raise ConfigError(f"disturbance must have shape ({n}, 3), got {extra.shape}")
+            w = w + extra
+        R = np.hstack([reference.q, reference.qd, w])
+        pad = (-n) % self.chunk
+        if pad:
+            R = np.vstack([R, np.repeat(R[-1:], pad, axis=0)])
+        return R
+
+    def run(
+        self,
+        reference: Reference | _TrajectoryLike,
+        gains: Gains,
+        spec: ControllerSpec | None = None,
+        *,
+        disturbance: ArrayLike | None = None,
+    ) -> SimResult:
+        """Simulate one closed-loop run.
+
+        Parameters
+        ----------
+        reference : Reference or Trajectory
+            The desired motion, sampled at ``dt``.
+        gains : Gains
+        spec : ControllerSpec, optional
+            Law and switching function (default NPD-SMC with sign).
+        disturbance : array_like, shape (N, 3), optional
+            An extra w(t) [N m] added to the plant's own, held over each period.
+
+        Returns
+        -------
+        SimResult
+
+        Raises
+        ------
+        SimulationError
+            On NaN, inf, or a state outside the robot's workspace, with its time.
+        """
+        return self.run_many(reference, [gains], [spec or ControllerSpec()],
+                             disturbances=None if disturbance is None else [disturbance])[0]
+
+    def ensemble(
+        self,
+        reference: Reference | _TrajectoryLike,
+        gains: Gains,
+        specs: Sequence[ControllerSpec],
+        n: int = 16,
+        *,
+        seed: int = 0,
+    ) -> list[list[SimResult]]:
+        """``n`` runs of each controller, differing only in the encoder's offset.
+
+        With a quantising encoder and sign switching the sampled closed loop is
+        discontinuous: a perturbation of 1e-9 rad can flip a count and change the RMSE by
+        several per cent. Its RMSE is then a random variable, and what can be compared is
+        its distribution over realisations that a real robot would equally produce (the
+        encoder's count boundaries lie anywhere relative to the joint's zero). With an
+        exact sensor all realisations are the same and one run is made.
+
+        Returns
+        -------
+        list of list of SimResult
+            ``result[k][j]``: controller ``specs[k]``, realisation j; all realisations of all
+            controllers run in one batched call.
+        """
+        if n < 1:
+            raise ConfigError(f"an ensemble needs n >= 1 runs, got {n}")
+        n = n if self.plant.encoder_counts else 1
+        offsets = self.encoder_offsets(n, seed)
+        runs = self.run_many(reference, [gains], [s for s in specs for _ in range(n)],
+                             encoder_offsets=[o for _ in specs for o in offsets])
+        return [runs[k * n:(k + 1) * n] for k in range(len(specs))]
+
+    def run_many(
+        self,
+        reference: Reference | _TrajectoryLike,
+        gains: Sequence[Gains],
+        specs: Sequence[ControllerSpec],
+        *,
+        disturbances: Sequence[ArrayLike | None] | None = None,
+        encoder_offsets: Sequence[ArrayLike | None] | None = None,
+    ) -> list[SimResult]:
+        """Simulate several runs on the same reference at once, on two threads.
+
+        ``gains``, ``specs``, ``disturbances`` and ``encoder_offsets`` (3 angles [rad]
+        each) are per run; a sequence of length 1 is used for every run.
+        """
+        ref = reference if isinstance(reference, Reference) else Reference.from_trajectory(reference)
+        m = max(len(gains), len(specs), len(disturbances or [None]), len(encoder_offsets or [None]))
+        gains = _per_run(gains, m, "gains")
+        specs = _per_run(specs, m, "specs")
+        dists = _per_run(list(disturbances) if disturbances is not None else [None], m, "disturbances")
+        offs = _per_run(list(encoder_offsets) if encoder_offsets is not None else [None], m, "encoder_offsets")
+        n = len(ref.t)
+        Rs = [self._inputs(ref, d) for d in dists]
+        P = np.stack([self.parameters(g, s, o) for g, s, o in zip(gains, specs, offs)])
+        Z0 = np.stack([self.initial_state(ref, o) for o in offs])
+        n_chunks = Rs[0].shape[0] // self.chunk
+        states = np.empty((m, n_chunks * self.chunk + 1, _N_STATE))
+        torques = np.empty((m, n_chunks * self.chunk, 3))
+        states[:, 0] = Z0
+        fn = self._mapped(m)
+        for c in range(n_chunks):
+            sl = slice(c * self.chunk, (c + 1) * self.chunk)
+            R = np.concatenate([Rk[sl] for Rk in Rs])
+            Z, T = evaluate_dense(fn, [Z0, R, P])
+            Zc = Z.T.reshape(m, self.chunk, _N_STATE)
+            states[:, sl.start + 1: sl.stop + 1] = Zc
+            torques[:, sl] = T.T.reshape(m, self.chunk, 3)
+            self._check(states[:, sl.start + 1: min(sl.stop, n - 1) + 1], ref, sl.start + 1)
+            Z0 = Zc[:, -1].copy()
+        results = []
+        for k in range(m):
+            q = states[k, :n, 0:3]
+            x = self.model.batch("fk", q, check=False)
+            results.append(SimResult(
+                t=ref.t.copy(), q=q.copy(), qd=states[k, :n, 3:6].copy(), tau=torques[k, :n].copy(),
+                x=x, x_d=ref.x.copy(), q_d=ref.q.copy(), controller=specs[k], plant=self.plant.name,
+                gains=gains[k], info={"dt": self.dt, "substeps": self.substeps, "chunk": self.chunk},
+            ))
+        return results
+
+    def _mapped(self, m: int) -> ca.Function:
+        fn = self._many.get(m)
+        if fn is None:
+            fn = self.chunk_function if m == 1 else self.chunk_function.map(m, "thread", 2)
+            self._many[m] = fn
+        return fn
+
+    def _check(self, block: NDArray[np.float64], ref: Reference, first: int) -> None:
+        """Raise SimulationError at the first bad state of ``block`` (runs x samples x state)."""
+        if block.shape[1] == 0:
+            return
+        for k in range(block.shape[0]):
+            qs = block[k, :, 0:6]
+            found = None
+            bad = ~np.all(np.isfinite(qs), axis=1)
+            if bad.any():
+                i = int(np.argmax(bad))
+                found = (i, "the state is not finite")
+            else:
+                found = self.model.find_invalid_q(block[k, :, 0:3])
+            if found:
+                i, why = found
+                t = ref.t[0] + (first + i) * self.dt
+                s = block[k, i]
+                run = f" (run {k})" if block.shape[0] > 1 else ""
+                raise SimulationError(
+                    f"simulation diverged{run} at t = {t:.4f} s: {why}; "
+                    f"q = ({', '.join(f'{v:.4g}' for v in s[0:3])}) rad, "
+                    f"qd = ({', '.join(f'{v:.4g}' for v in s[3:6])}) rad/s"
+                )
+
+    # ------------------------------------------------------------------ baseline
+    def run_python_loop(self, reference: Reference | _TrajectoryLike, gains: Gains,
+                        spec: ControllerSpec | None = None) -> NDArray[np.float64]:
+        """The same run as a Python loop calling :attr:`step_function` per step (for benchmarks).
+
+        Returns the (N, 3) joint angles, without checks.
+        """
+        ref = reference if isinstance(reference, Reference) else Reference.from_trajectory(reference)
+        R = self._inputs(ref, None)
+        p = ca.DM(self.parameters(gains, spec or ControllerSpec()))
+        # the same initial state and inputs as :meth:`run`
+        z = ca.DM(self.initial_state(ref))
+        out = np.empty((len(ref.t), 3))
+        for k in range(len(ref.t)):
+            out[k] = np.asarray(z[0:3]).ravel()
+            z, _ = self.step_function(z, R[k], p)
+        return out
+
+
+def _per_run(items: Sequence[Any], m: int, name: str) -> list[Any]:
+    items = list(items)
+    if len(items) == 1:
+        return items * m
+    if len(items) != m:
+        raise ConfigError(f"{name}: expected 1 or {m} entries, got {len(items)}")
+    return items
+
+
+def substep_study(
+    model: DeltaModel,
+    plant: PlantSpec,
+    reference: Reference | _TrajectoryLike,
+    gains: Gains,
+    specs: Sequence[ControllerSpec],
+    substeps: Sequence[int] = (1, 2, 4, 8),
+    *,
+    dt: float = DEFAULT_DT,
+) -> list[dict[str, Any]]:
+    """How the RMSE of each controller changes as the RK4 sub-step is halved.
+
+    Returns, for each number of sub-steps n, the RMSE of each law and the largest
+    relative change of any RMSE against the run with n/2 sub-steps (None for the
+    first). :data:`DEFAULT_SUBSTEPS` is the smallest n whose change is below 0.1 %
+    on the paper's case 1 and 2 trajectories for both plant presets and all three
+    laws (``tests/test_simulate.py`` repeats that check).
+    """
+    rows: list[dict[str, Any]] = []
+    previous: list[float] | None = None
+    for n in substeps:
+        sim = Simulator(model, plant, dt=dt, substeps=n)
+        res = sim.run_many(reference, [gains], list(specs))
+        rmse = [r.metrics().rmse for r in res]
+        change = None if previous is None else max(abs(a - b) / b for a, b in zip(rmse, previous))
+        rows.append({"substeps": n, "rmse": dict(zip([s.law for s in specs], rmse)), "max_rel_change": change})
+        previous = rmse
+    return rows

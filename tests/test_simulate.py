@@ -1,0 +1,144 @@
+"""The sampled-data closed loop: integrator order, sampled sliding band, divergence,
+batched runs against single runs, the per-step Python loop against the compiled run,
+and the metrics of eqs. (34)-(35) against a direct numpy computation."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from delta_ctrl import DeltaModel, SimulationError
+from delta_ctrl.controllers import ControllerSpec
+from delta_ctrl.gains import Gains
+from delta_ctrl.plant import load_plant
+from delta_ctrl.simulate import Reference, Simulator
+
+PAPER = Gains.paper()
+NOMINAL = load_plant("nominal")
+LAB = load_plant("lab")
+
+
+def smooth_reference(model: DeltaModel, dt: float = 1e-3, duration: float = 0.3) -> Reference:
+    """A rest-to-rest motion through the workspace (cosine blends, peak ~ 12 m/s^2)."""
+    t = np.arange(0.0, duration + 1e-12, dt)
+    w = np.pi / duration
+    blend = (1 - np.cos(2 * w * t)) / 2
+    x = np.column_stack([0.05 * blend, 0.03 * blend, -0.37 - 0.06 * (1 - np.cos(w * t)) / 2])
+    q = model.check_x_batch(x)
+    # analytic joint rates: qd = J^-1 xd
+    xd = np.column_stack([0.05 * w * np.sin(2 * w * t), 0.03 * w * np.sin(2 * w * t),
+                          -0.06 * w * np.sin(w * t) / 2])
+    qd = np.array([np.linalg.solve(model.jacobian(qk), v) for qk, v in zip(q, xd)])
+    return Reference(t, q, qd, x)
+
+
+@pytest.fixture(scope="module")
+def ref(model: DeltaModel) -> Reference:
+    return smooth_reference(model)
+
+
+@pytest.mark.parametrize("spec", [ControllerSpec("npd"), ControllerSpec("npd-smc", "tanh", 1.0)])
+def test_rk4_error_falls_16x_per_halving(model: DeltaModel, spec: ControllerSpec) -> None:
+    # A 4 ms period makes the integration error large against round-off; laws that are
+    # continuous in the state, so the controller does not hide the integrator's order.
+    # Short runs: the CasADi VM (jit=False) is quicker here than compiling each variant.
+    ref = smooth_reference(model, dt=4e-3)
+    exact = Simulator(model, NOMINAL, dt=4e-3, substeps=64, jit=False).run(ref, PAPER, spec).q
+    errors = [
+        np.abs(Simulator(model, NOMINAL, dt=4e-3, substeps=n, jit=False).run(ref, PAPER, spec).q - exact).max()
+        for n in (1, 2, 4)
+    ]
+    ratios = [errors[0] / errors[1], errors[1] / errors[2]]
+    for r in ratios:
+        assert 12.0 < r < 20.0, (errors, ratios)  # 2^4 = 16 for a fourth-order method
+
+
+def test_set_point_band_shrinks_with_the_control_period(model: DeltaModel) -> None:
+    # Sampled sign switching cannot reach zero: the error settles into a band whose width
+    # is of the order of the control period. lambda = 20 1/s (instead of the paper's 0.5)
+    # makes the sliding phase settle within the 0.6 s hold; H = 1 N m.
+    gains = PAPER.replace(lam=20.0, h=1.0)
+    bands = []
+    for dt in (2e-3, 1e-3, 5e-4):
+        ref = Reference.hold(model, [0.02, -0.03, -0.42], 0.6, dt)
+        res = Simulator(model, NOMINAL, dt=dt, jit=False).run(ref, gains, ControllerSpec("npd-smc", "sign"))
+        err = np.abs(res.joint_errors)
+        n = len(err)
+        settled = err[n // 2:].max()
+        assert err[int(0.8 * n):].max() == pytest.approx(settled, rel=0.1)  # settled: same band
+        assert settled > 0  # never exactly zero
+        bands.append(settled)
+    assert bands[1] < bands[0] / 1.5 and bands[2] < bands[1] / 1.5, bands
+
+
+def test_diverging_gain_raises_with_the_time(model: DeltaModel) -> None:
+    # K_d = 60 N m s/rad at T = 1 ms: K_d T / lambda_min(M) ~ 12 > 2, unstable sampled loop.
+    ref = Reference.hold(model, [0.0, 0.0, -0.40], 0.5)
+    stiff = PAPER.replace(kd0=60.0, kd_min=60.0, kd_max=60.0)
+    with pytest.raises(SimulationError, match=r"diverged at t = 0\.0\d\d\d s: .*q = \(.*\) rad, qd = "):
+        Simulator(model, NOMINAL).run(ref, stiff, ControllerSpec("pd-smc"))
+
+
+def test_run_many_equals_single_runs(model: DeltaModel, ref: Reference) -> None:
+    sim = Simulator(model, LAB)
+    specs = [ControllerSpec("npd"), ControllerSpec("pd-smc"), ControllerSpec("npd-smc", "sat", 0.5)]
+    gains = [PAPER, PAPER.replace(h=1.5), PAPER.replace(kp0=2.0)]
+    offsets = sim.encoder_offsets(3, seed=4)
+    many = sim.run_many(ref, gains, specs, encoder_offsets=list(offsets))
+    for res, g, s, o in zip(many, gains, specs, offsets):
+        one = sim.run_many(ref, [g], [s], encoder_offsets=[o])[0]
+        np.testing.assert_allclose(res.q, one.q, rtol=0, atol=0)
+        np.testing.assert_allclose(res.tau, one.tau, rtol=0, atol=0)
+
+
+def test_python_loop_over_the_step_equals_the_compiled_run(model: DeltaModel, ref: Reference) -> None:
+    sim = Simulator(model, LAB)
+    spec = ControllerSpec("npd-smc", "sign")
+    compiled = sim.run(ref, PAPER, spec)
+    looped = sim.run_python_loop(ref, PAPER, spec)
+    np.testing.assert_allclose(looped, compiled.q, rtol=0, atol=1e-12)
+
+
+def test_lab_plant_saturates_delays_and_quantises(model: DeltaModel, ref: Reference) -> None:
+    sim = Simulator(model, LAB)
+    res = sim.run(ref, PAPER.replace(h=10.0), ControllerSpec("npd-smc", "sign"))
+    assert np.abs(res.tau).max() == pytest.approx(model.params.torque_limit, rel=1e-12)
+    assert np.all(res.tau[0] == 0.0)  # one-sample delay: nothing applied at t = 0
+
+
+def test_ensemble_realisations(model: DeltaModel, ref: Reference) -> None:
+    specs = [ControllerSpec("npd"), ControllerSpec("npd-smc")]
+    lab = Simulator(model, LAB).ensemble(ref, PAPER, specs, n=4, seed=1)
+    assert [len(r) for r in lab] == [4, 4]
+    assert len({round(r.metrics().rmse, 15) for r in lab[1]}) > 1  # realisations differ
+    nominal = Simulator(model, NOMINAL).ensemble(ref, PAPER, specs, n=4)
+    assert [len(r) for r in nominal] == [1, 1]  # an exact sensor has one realisation
+
+
+def test_metrics_against_numpy_on_the_exported_series(model: DeltaModel, ref: Reference, tmp_path: Path) -> None:
+    res = Simulator(model, LAB).run(ref, PAPER, ControllerSpec("pd-smc"))
+    path = res.to_npz(tmp_path / "run.npz")
+    data = np.load(path)
+    err = data["x"] - data["x_d"]
+    m = res.metrics()
+    # eq. (35) per axis and eq. (34), by hand
+    n = err.shape[0]
+    for k, name in enumerate(("rmse_x", "rmse_y", "rmse_z")):
+        assert getattr(m, name) == pytest.approx(np.sqrt(np.sum(err[:, k] ** 2) / n), rel=1e-13)
+    assert m.rmse == pytest.approx(np.sqrt(m.rmse_x**2 + m.rmse_y**2 + m.rmse_z**2), rel=1e-14)
+    assert m.max_error == pytest.approx(max(np.sqrt(e @ e) for e in err), rel=1e-14)
+    tau = data["tau"]
+    assert m.rms_torque_all == pytest.approx(np.sqrt(np.sum(tau**2) / tau.size), rel=1e-13)
+    assert m.chattering == pytest.approx(np.abs(tau[1:] - tau[:-1]).sum() / (3 * (n - 1)), rel=1e-13)
+    np.testing.assert_allclose(data["x"], model.batch("fk", data["q"]), rtol=0, atol=1e-15)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.npz"]  # no temporary left
+
+
+def test_reference_sample_time_must_match(model: DeltaModel) -> None:
+    from delta_ctrl import ConfigError
+
+    ref = Reference.hold(model, [0, 0, -0.4], 0.1, dt=2e-3)
+    with pytest.raises(ConfigError, match="reference sampled every 0.002 s, the controller runs every 0.001 s"):
+        Simulator(model, NOMINAL).run(ref, PAPER)

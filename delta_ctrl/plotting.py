@@ -13,7 +13,6 @@ Figures
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -23,6 +22,8 @@ import matplotlib
 if not os.environ.get("DISPLAY") and not os.environ.get("MPLBACKEND"):
     matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+
+from .fileio import atomic_write  # noqa: E402
 
 __all__ = ["STYLE", "LAW_COLORS", "style", "new_figure", "limit_line", "save_figure", "plot_trajectories"]
 
@@ -70,20 +71,14 @@ def limit_line(ax: Any, value: float, *, symmetric: bool = False, label: str | N
 
 
 def save_figure(fig: Any, path: str | Path) -> Path:
-    """Save ``fig`` atomically (temporary file, then rename); return the path."""
+    """Save ``fig`` atomically (temporary file, then rename); return the path.
+
+    The format follows the suffix of ``path`` (png, pdf, svg, ...).
+    """
     target = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=target.suffix or ".png",
-                               dir=target.parent if str(target.parent) else ".")
-    os.close(fd)
-    try:
-        with style():
-            fig.savefig(tmp)
-        os.replace(tmp, target)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return target
+    fmt = target.suffix.lstrip(".") or "png"
+    with style():
+        return atomic_write(target, lambda fh: fig.savefig(fh, format=fmt), binary=True)
 
 
 def plot_trajectories(trajectories: Sequence[Any], *, title: str | None = None) -> Any:

@@ -22,13 +22,17 @@ the state. Many runs at once (:meth:`Simulator.run_many`) map the chunk function
 the runs on two threads.
 
 The number of RK4 sub-steps, :data:`DEFAULT_SUBSTEPS`, comes from the convergence study
-:func:`substep_study` (halving the step changes every RMSE by less than 0.1 %).
+:func:`substep_study` on the paper's two cases: halving the 1 ms step (1 -> 2 sub-steps)
+changes the RMSE of every law by at most 2e-8 (relative) on the nominal plant with each
+switching function, and by at most 4e-4 on the lab plant with ``sat`` or ``tanh``. On the
+lab plant with ``sign`` the RMSE moves by several per cent between *any* two settings,
+1 or 8 sub-steps alike, and by as much under a 1e-9 rad change of the encoder offset: a
+quantised sign loop is discontinuous, so that spread is a property of the closed loop,
+not integration error, and it is reported as such (:meth:`Simulator.ensemble`).
 """
 
 from __future__ import annotations
 
-import os
-import tempfile
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,6 +45,7 @@ from numpy.typing import ArrayLike, NDArray
 from .controllers import LAWS, SWITCHES, ControllerSpec, control_torque, parameter_vector
 from .errors import ConfigError, SimulationError
 from .gains import Gains
+from .fileio import atomic_write
 from .metrics import Metrics, tracking_metrics
 from .model import DeltaModel
 from .numeric import evaluate_dense, jit_options
@@ -58,9 +63,9 @@ __all__ = [
 #: The paper's sampling time [s].
 DEFAULT_DT = 1e-3
 #: RK4 sub-steps per control period, from :func:`substep_study` (see its docstring).
-DEFAULT_SUBSTEPS = 2
+DEFAULT_SUBSTEPS = 1
 #: Samples per compiled chunk.
-DEFAULT_CHUNK = 200
+DEFAULT_CHUNK = 64
 
 #: (law, switch) pairs the compiled step can select at run time.
 _COMBOS: tuple[tuple[str, str], ...] = tuple(
@@ -178,19 +183,10 @@ class SimResult:
 
     def to_npz(self, path: str | Path) -> Path:
         """Write the series to ``path`` (NPZ), atomically; return the path."""
-        path = Path(path)
-        fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".npz", dir=path.parent or ".")
-        os.close(fd)
-        try:
-            np.savez(
-                tmp, t=self.t, q=self.q, qd=self.qd, tau=self.tau, x=self.x, x_d=self.x_d,
-                q_d=self.q_d, errors=self.errors, law=self.controller.law,
-                switch=self.controller.switch, plant=self.plant,
-            )
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        arrays = dict(t=self.t, q=self.q, qd=self.qd, tau=self.tau, x=self.x, x_d=self.x_d,
+                      q_d=self.q_d, errors=self.errors, law=self.controller.law,
+                      switch=self.controller.switch, plant=self.plant)
+        path = atomic_write(path, lambda fh: np.savez(fh, **arrays), binary=True)
         return path
 
 
@@ -282,15 +278,20 @@ class Simulator:
             k4 = rhs(qn + h * k3[0], vn + h * k3[1])
             qn, vn = (qn + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]),
                       vn + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]))
-        outs = ca.cse([ca.vertcat(qn, vn, qm, v, tau_c), tau_applied])
-        step = ca.Function("closed_loop_step", [z, r, p], outs, ["z", "r", "p"], ["z_next", "tau"])
+        # Outputs of sample k besides the next state: the torque applied over the period,
+        # the plate position fk(q_k) and the conditioning of q_k (for the divergence check).
+        nominal = self.model.functions
+        disc, kappa_a, kappa_b = nominal.conditioning(q)
+        outs = ca.cse([ca.vertcat(qn, vn, qm, v, tau_c), tau_applied, nominal.fk(q),
+                       ca.vertcat(disc, kappa_a, kappa_b)])
+        step = ca.Function("closed_loop_step", [z, r, p], outs, ["z", "r", "p"], ["z_next", "tau", "x", "cond"])
 
         zs = ca.MX.sym("z0", _N_STATE)
         rs = ca.MX.sym("R", _N_REF, self.chunk)
         ps = ca.MX.sym("p", p.numel())
         acc = step.mapaccum("closed_loop", self.chunk)
-        Z, T = acc(zs, rs, ca.repmat(ps, 1, self.chunk))
-        chunk_fn = ca.Function("closed_loop_chunk", [zs, rs, ps], [Z, T], ["z0", "R", "p"], ["Z", "tau"])
+        chunk_out = acc(zs, rs, ca.repmat(ps, 1, self.chunk))
+        chunk_fn = ca.Function("closed_loop_chunk", [zs, rs, ps], chunk_out, ["z0", "R", "p"], ["Z", "tau", "x", "cond"])
         if self.jit:
             opts = jit_options(("-O3", "-march=native"))
             try:
@@ -432,30 +433,33 @@ class Simulator:
         Rs = [self._inputs(ref, d) for d in dists]
         P = np.stack([self.parameters(g, s, o) for g, s, o in zip(gains, specs, offs)])
         Z0 = np.stack([self.initial_state(ref, o) for o in offs])
-        n_chunks = Rs[0].shape[0] // self.chunk
-        states = np.empty((m, n_chunks * self.chunk + 1, _N_STATE))
-        torques = np.empty((m, n_chunks * self.chunk, 3))
+        K = self.chunk
+        n_chunks = Rs[0].shape[0] // K
+        states = np.empty((m, n_chunks * K + 1, _N_STATE))
+        torques = np.empty((m, n_chunks * K, 3))
+        xs = np.empty((m, n_chunks * K, 3))
         states[:, 0] = Z0
         fn = self._mapped(m)
         for c in range(n_chunks):
-            sl = slice(c * self.chunk, (c + 1) * self.chunk)
+            sl = slice(c * K, (c + 1) * K)
             R = np.concatenate([Rk[sl] for Rk in Rs])
-            Z, T = evaluate_dense(fn, [Z0, R, P])
-            Zc = Z.T.reshape(m, self.chunk, _N_STATE)
+            Z, T, X, D = evaluate_dense(fn, [Z0, R, P])
+            Zc = Z.T.reshape(m, K, _N_STATE)
             states[:, sl.start + 1: sl.stop + 1] = Zc
-            torques[:, sl] = T.T.reshape(m, self.chunk, 3)
-            self._check(states[:, sl.start + 1: min(sl.stop, n - 1) + 1], ref, sl.start + 1)
+            torques[:, sl] = T.T.reshape(m, K, 3)
+            xs[:, sl] = X.T.reshape(m, K, 3)
+            valid = min(K, n - sl.start)  # samples of this chunk inside the reference
+            self._check(states[:, sl.start: sl.start + valid], D.T.reshape(m, K, 5)[:, :valid], ref, sl.start)
             Z0 = Zc[:, -1].copy()
-        results = []
-        for k in range(m):
-            q = states[k, :n, 0:3]
-            x = self.model.batch("fk", q, check=False)
-            results.append(SimResult(
-                t=ref.t.copy(), q=q.copy(), qd=states[k, :n, 3:6].copy(), tau=torques[k, :n].copy(),
-                x=x, x_d=ref.x.copy(), q_d=ref.q.copy(), controller=specs[k], plant=self.plant.name,
-                gains=gains[k], info={"dt": self.dt, "substeps": self.substeps, "chunk": self.chunk},
-            ))
-        return results
+        return [
+            SimResult(
+                t=ref.t.copy(), q=states[k, :n, 0:3].copy(), qd=states[k, :n, 3:6].copy(),
+                tau=torques[k, :n].copy(), x=xs[k, :n].copy(), x_d=ref.x.copy(), q_d=ref.q.copy(),
+                controller=specs[k], plant=self.plant.name, gains=gains[k],
+                info={"dt": self.dt, "substeps": self.substeps, "chunk": K},
+            )
+            for k in range(m)
+        ]
 
     def _mapped(self, m: int) -> ca.Function:
         fn = self._many.get(m)
@@ -464,19 +468,19 @@ class Simulator:
             self._many[m] = fn
         return fn
 
-    def _check(self, block: NDArray[np.float64], ref: Reference, first: int) -> None:
-        """Raise SimulationError at the first bad state of ``block`` (runs x samples x state)."""
-        if block.shape[1] == 0:
-            return
+    def _check(self, block: NDArray[np.float64], cond: NDArray[np.float64], ref: Reference, first: int) -> None:
+        """Raise SimulationError at the first bad state of ``block`` (runs x samples x state).
+
+        ``cond`` holds the conditioning (disc, kappa_A, kappa_B) of each state's q,
+        computed inside the compiled step.
+        """
         for k in range(block.shape[0]):
-            qs = block[k, :, 0:6]
-            found = None
-            bad = ~np.all(np.isfinite(qs), axis=1)
+            bad = ~np.all(np.isfinite(block[k, :, 0:6]), axis=1)
             if bad.any():
-                i = int(np.argmax(bad))
-                found = (i, "the state is not finite")
+                found: tuple[int, str] | None = (int(np.argmax(bad)), "the state is not finite")
             else:
-                found = self.model.find_invalid_q(block[k, :, 0:3])
+                c = cond[k]
+                found = self.model.conditioning_problem(block[k, :, 0:3], c[:, 0], c[:, 1], c[:, 2:].T)
             if found:
                 i, why = found
                 t = ref.t[0] + (first + i) * self.dt
@@ -503,7 +507,7 @@ class Simulator:
         out = np.empty((len(ref.t), 3))
         for k in range(len(ref.t)):
             out[k] = np.asarray(z[0:3]).ravel()
-            z, _ = self.step_function(z, R[k], p)
+            z = self.step_function(z, R[k], p)[0]
         return out
 
 
@@ -531,8 +535,9 @@ def substep_study(
     Returns, for each number of sub-steps n, the RMSE of each law and the largest
     relative change of any RMSE against the run with n/2 sub-steps (None for the
     first). :data:`DEFAULT_SUBSTEPS` is the smallest n whose change is below 0.1 %
-    on the paper's case 1 and 2 trajectories for both plant presets and all three
-    laws (``tests/test_simulate.py`` repeats that check).
+    on the paper's case 1 and 2 trajectories for every law, on the nominal plant with
+    each switching function and on the lab plant with ``sat`` (``tests/test_compare.py``
+    repeats that check); see the module docstring for the lab plant with ``sign``.
     """
     rows: list[dict[str, Any]] = []
     previous: list[float] | None = None

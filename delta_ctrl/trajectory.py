@@ -16,8 +16,6 @@ time law.
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path as FilePath
@@ -28,6 +26,7 @@ from numpy.typing import NDArray
 
 from .config import check_number_fields, check_positive, load_dataclass
 from .errors import ConfigError
+from .fileio import atomic_write
 from .model import DeltaModel
 from .paths import Path, paper_path
 from .timelaws import (
@@ -206,7 +205,7 @@ class Trajectory:
         cols = self.columns()
         data = np.column_stack(list(cols.values()))
         header = ",".join(cols)
-        return _atomic_write(path, lambda fh: np.savetxt(fh, data, delimiter=",", header=header,
+        return atomic_write(path, lambda fh: np.savetxt(fh, data, delimiter=",", header=header,
                                                          comments="", fmt="%.10g"))
 
     def to_npz(self, path: str | FilePath) -> FilePath:
@@ -215,25 +214,8 @@ class Trajectory:
         meta = {"dt": self.dt, "law": self.law, "accel_limit": self.accel_limit, "duration": self.duration,
                 "v_max": self.limits.v_max, "a_max": self.limits.a_max, "joint_speed": self.limits.joint_speed,
                 "torque": self.limits.torque, "jerk": self.limits.jerk, "case": self.case, "path": self.path_name}
-        return _atomic_write(path, lambda fh: np.savez(fh, **arrays, **{k: np.asarray(v) for k, v in meta.items()}),
+        return atomic_write(path, lambda fh: np.savez(fh, **arrays, **{k: np.asarray(v) for k, v in meta.items()}),
                              binary=True)
-
-
-def _atomic_write(path: str | FilePath, writer: Any, binary: bool = False) -> FilePath:
-    target = FilePath(path)
-    parent = target.parent if str(target.parent) else FilePath(".")
-    if not parent.is_dir():
-        raise ConfigError(f"cannot write {target}: directory {parent} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=parent)
-    try:
-        with os.fdopen(fd, "wb" if binary else "w") as fh:
-            writer(fh)
-        os.replace(tmp, target)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return target
 
 
 def build_trajectory(path: Path, timing: PathTiming, model: DeltaModel, limits: Limits, accel_limit: str,

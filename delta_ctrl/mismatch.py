@@ -1,0 +1,211 @@
+"""The mismatch between the real robot and its nominal model: the set behind d(t) of eq. (3).
+
+The paper writes the real dynamics (1) as the nominal model plus a lumped disturbance,
+eq. (2)-(3)::
+
+    d(t) = Delta M(q) qdd + Delta C(q, qd) qd + Delta G(q) + w(t),
+
+and assumes ``||d(t)|| <= l_d`` (Assumption 2, eq. (8)) without saying what makes up
+``Delta`` or ``w``. A :class:`Mismatch` states it, so that l_d can be computed
+(:func:`delta_ctrl.bounds.compute_bounds`):
+
+- the true payload lies in ``[payload_min, payload_max]`` (the nominal model carries the
+  robot file's payload);
+- each mass of the nominal model (plate, upper arm, forearm, elbow, rotor inertia) is
+  off by at most a stated relative error;
+- joint friction ``w_f = b qd + f_c sgn(qd)`` (viscous b, Coulomb f_c, joint side) and an
+  external disturbance ``||w_ext|| <= disturbance_bound`` make up ``w(t)``;
+- ``Delta M qdd`` needs a bound on the real acceleration: ``acceleration_bound`` when given,
+  otherwise (the default) every acceleration the true plant can reach with joint torques
+  within the actuators' limit ``|tau_i| <= DeltaParams.torque_limit``, i.e.
+  ``qdd = M_true^-1 (tau - C_true qd - G_true - w)``.
+
+``delta_ctrl/configs/mismatch_default.toml`` documents the default values. The same
+dataclass yields concrete perturbed robots (:meth:`Mismatch.perturbed`,
+:meth:`Mismatch.extreme`) for a "lab" plant in simulation, and the friction torque
+(:meth:`Mismatch.friction_torque`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .config import check_finite, check_number_fields, load_dataclass
+from .errors import ConfigError
+from .params import DeltaParams
+
+__all__ = ["Mismatch", "load_mismatch", "MISMATCH_DEFAULT_FILE", "MASS_FIELDS"]
+
+#: The shipped default mismatch model.
+MISMATCH_DEFAULT_FILE: Path = Path(str(resources.files("delta_ctrl") / "configs" / "mismatch_default.toml"))
+
+#: The fields of :class:`~delta_ctrl.params.DeltaParams` with a relative error in the mismatch.
+MASS_FIELDS: tuple[str, ...] = ("plate_mass", "upper_arm_mass", "forearm_mass", "elbow_mass", "motor_inertia")
+
+
+@dataclass(frozen=True)
+class Mismatch:
+    """What may differ between the real robot and the nominal model (SI units, joint side).
+
+    All values finite and >= 0; relative errors < 1; ``payload_min <= payload_max``;
+    a violation raises :class:`~delta_ctrl.errors.ConfigError` naming the field.
+    """
+
+    payload_min: float = 0.0
+    """Lowest true payload [kg]."""
+    payload_max: float = 0.0
+    """Highest true payload [kg]."""
+    plate_mass_error: float = 0.05
+    """Relative error of the plate mass [-]."""
+    upper_arm_mass_error: float = 0.05
+    """Relative error of each upper arm's mass [-]."""
+    forearm_mass_error: float = 0.05
+    """Relative error of each forearm's mass [-]."""
+    elbow_mass_error: float = 0.05
+    """Relative error of each elbow mass [-]."""
+    motor_inertia_error: float = 0.20
+    """Relative error of the rotor inertia [-]."""
+    viscous_friction: float = 0.005
+    """b [N m s/rad]: viscous friction of each joint."""
+    coulomb_friction: float = 0.02
+    """f_c [N m]: Coulomb friction of each joint."""
+    disturbance_bound: float = 0.05
+    """Bound on the Euclidean norm of the external disturbance w_ext [N m]."""
+    acceleration_bound: float | None = None
+    """Bound on ||qdd|| [rad/s^2] for Delta M qdd; None: from the torque limit."""
+
+    def __post_init__(self) -> None:
+        names = [f.name for f in dataclasses.fields(self) if f.name != "acceleration_bound"]
+        check_number_fields(self, names)
+        for name in names:
+            if getattr(self, name) < 0:
+                raise ConfigError(f"'{name}' must be >= 0, got {getattr(self, name)!r}")
+        for name in MASS_FIELDS:
+            err = getattr(self, f"{name}_error")
+            if not err < 1.0:
+                raise ConfigError(f"'{name}_error' must be < 1 (a relative error), got {err!r}")
+        if self.payload_min > self.payload_max:
+            raise ConfigError(
+                f"'payload_min' = {self.payload_min!r} must be <= 'payload_max' = {self.payload_max!r}"
+            )
+        if self.acceleration_bound is not None:
+            check_number_fields(self, ["acceleration_bound"])
+            check_finite("acceleration_bound", self.acceleration_bound)
+            if not self.acceleration_bound > 0:
+                raise ConfigError(f"'acceleration_bound' must be > 0, got {self.acceleration_bound!r} rad/s^2")
+
+    @classmethod
+    def default(cls) -> "Mismatch":
+        """The shipped default (``configs/mismatch_default.toml``)."""
+        return load_mismatch(MISMATCH_DEFAULT_FILE)
+
+    @classmethod
+    def none(cls) -> "Mismatch":
+        """No mismatch at all: the real robot is the nominal model (l_d = 0)."""
+        zero = {f.name: 0.0 for f in dataclasses.fields(cls) if f.name != "acceleration_bound"}
+        return cls(**zero)
+
+    def replace(self, **changes: Any) -> "Mismatch":
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def as_dict(self) -> dict[str, Any]:
+        """The fields as a plain dict."""
+        return dataclasses.asdict(self)
+
+    # ------------------------------------------------------------ the parameter set
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        """Fields of DeltaParams that vary: the masses, then ``payload_mass``."""
+        return MASS_FIELDS + ("payload_mass",)
+
+    def parameter_box(self, params: DeltaParams) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Lower and upper true values of :attr:`parameter_names` for the nominal robot ``params``."""
+        nominal = np.array([getattr(params, n) for n in MASS_FIELDS])
+        err = np.array([getattr(self, f"{n}_error") for n in MASS_FIELDS])
+        lo = np.append(nominal * (1.0 - err), self.payload_min)
+        hi = np.append(nominal * (1.0 + err), self.payload_max)
+        return lo, hi
+
+    def perturbed(
+        self,
+        params: DeltaParams,
+        errors: Mapping[str, float] | None = None,
+        payload: float | None = None,
+    ) -> DeltaParams:
+        """A concrete true robot within this mismatch.
+
+        Parameters
+        ----------
+        params : DeltaParams
+            The nominal robot.
+        errors : mapping, optional
+            Signed relative error of some of :data:`MASS_FIELDS` (e.g.
+            ``{"plate_mass": -0.05}``), each within its stated bound; others stay nominal.
+        payload : float, optional
+            The true payload [kg], within ``[payload_min, payload_max]``; default the
+            nominal payload if it lies in the range, otherwise ``payload_max``.
+
+        Raises
+        ------
+        ConfigError
+            On an unknown field, or a value outside the stated mismatch.
+        """
+        changes: dict[str, float] = {}
+        for name, e in (errors or {}).items():
+            if name not in MASS_FIELDS:
+                raise ConfigError(f"unknown mass field {name!r} (known: {', '.join(MASS_FIELDS)})")
+            bound = getattr(self, f"{name}_error")
+            if not abs(e) <= bound:
+                raise ConfigError(f"relative error of '{name}' = {e!r} exceeds the stated bound {bound!r}")
+            changes[name] = getattr(params, name) * (1.0 + e)
+        if payload is None:
+            nominal = params.payload_mass
+            payload = nominal if self.payload_min <= nominal <= self.payload_max else self.payload_max
+        if not self.payload_min <= payload <= self.payload_max:
+            raise ConfigError(
+                f"payload {payload!r} kg is outside [{self.payload_min!r}, {self.payload_max!r}] kg"
+            )
+        changes["payload_mass"] = float(payload)
+        return params.replace(**changes)
+
+    def extreme(self, params: DeltaParams, sign: float = 1.0) -> DeltaParams:
+        """The true robot with every mass at ``nominal (1 + sign error)`` and the payload at
+        ``payload_max`` (sign > 0) or ``payload_min`` (sign < 0)."""
+        s = 1.0 if sign > 0 else -1.0
+        return self.perturbed(
+            params,
+            {n: s * getattr(self, f"{n}_error") for n in MASS_FIELDS},
+            self.payload_max if s > 0 else self.payload_min,
+        )
+
+    def friction_torque(self, qd: ArrayLike) -> NDArray[np.float64]:
+        """Joint friction ``w_f = b qd + f_c sgn(qd)`` [N m] (part of w(t) in (1) and (3))."""
+        q = np.asarray(qd, dtype=float)
+        return self.viscous_friction * q + self.coulomb_friction * np.sign(q)
+
+
+def load_mismatch(path: str | Path) -> Mismatch:
+    """Read a mismatch model from a TOML file with a ``[mismatch]`` table.
+
+    Keys left out take the defaults of :class:`Mismatch` (those of the shipped file).
+
+    Raises
+    ------
+    ConfigError
+        On a malformed file, an unknown key, or a value out of range; the message names
+        the file and the key.
+    """
+    try:
+        return load_dataclass(Mismatch, path, table="mismatch")
+    except ConfigError as exc:
+        msg = str(exc)
+        raise ConfigError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None

@@ -1,0 +1,440 @@
+"""The workspace over which the bounds of properties P1-P2 are taken, and the speed bound V_m.
+
+The paper's theorem (section 3.2) needs constants that hold "for all q" along the motion:
+beta_1, beta_2 of (4), K_c and K_G of (5), mu of the theorem, and the joint speed bound
+V_m of Assumption 1, eq. (7). A :class:`Workspace` states the set of configurations they
+are taken over, and how V_m is obtained:
+
+- a region of plate positions or joint angles: :class:`CylinderRegion` (the default, the
+  cylinder of DESIGN.md §5: radius 0.15 m, z in [-0.47, -0.33] m, axis through the base
+  centre), :class:`BoxRegion` (Cartesian box) or :class:`JointBoxRegion` (box of joint
+  angles);
+- V_m [rad/s] given directly (``joint_speed_bound``), or derived from a trajectory as its
+  peak ``||qdot_d||`` times ``speed_safety_factor`` (default 1.2: the actual speed
+  ``qdot = qdot_d - qtilde_dot`` exceeds the desired one by the tracking error rate; 20 % is
+  our stated allowance for it, not a value from the paper).
+
+Sampling is quasi-random (scrambled Sobol, :mod:`scipy.stats.qmc`) on the unit cube,
+mapped onto the region (area-uniform on the cylinder's disc). Every point of the region
+must be reachable and away from singularities: an unreachable point is an error
+(:class:`~delta_ctrl.errors.WorkspaceError` naming it), never silently skipped.
+
+A workspace file is TOML with a ``[workspace]`` table::
+
+    [workspace]
+    kind = "cylinder"          # "cylinder", "box" or "joint_box"
+    radius = 0.15              # m     (cylinder)
+    z_min = -0.47              # m     (cylinder, box)
+    z_max = -0.33              # m     (cylinder, box)
+    # x_min, x_max, y_min, y_max  m   (box)
+    # q_min = [a, b, c], q_max = [a, b, c]   rad (joint_box)
+    joint_speed_bound = 8.0    # rad/s, optional: V_m; omitted = from the trajectory
+    speed_safety_factor = 1.2  # optional, applied to the trajectory's peak speed
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import warnings
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Union
+
+import casadi as ca
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.stats import qmc
+
+from .config import check_finite, check_number_fields, check_positive, from_mapping, read_toml
+from .errors import ConfigError, WorkspaceError
+from .model import DeltaModel
+
+__all__ = [
+    "CylinderRegion",
+    "BoxRegion",
+    "JointBoxRegion",
+    "Region",
+    "Workspace",
+    "SpeedBound",
+    "load_workspace",
+    "DEFAULT_SPEED_SAFETY_FACTOR",
+    "sobol",
+    "sobol_chunks",
+]
+
+#: Factor applied to a trajectory's peak joint speed to obtain V_m (stated assumption).
+DEFAULT_SPEED_SAFETY_FACTOR = 1.2
+
+
+def _check_interval(lo_name: str, lo: float, hi_name: str, hi: float) -> None:
+    if not lo < hi:
+        raise ConfigError(f"'{lo_name}' = {lo!r} must be < '{hi_name}' = {hi!r}")
+
+
+@dataclass(frozen=True)
+class CylinderRegion:
+    """Plate positions in a vertical cylinder about the base axis (x = y = 0).
+
+    ``x^2 + y^2 <= radius^2`` and ``z_min <= z <= z_max`` [m].
+    """
+
+    radius: float = 0.15
+    """Radius of the cylinder [m]."""
+    z_min: float = -0.47
+    """Lowest plate height [m]."""
+    z_max: float = -0.33
+    """Highest plate height [m]."""
+
+    kind = "cylinder"
+    space = "cartesian"
+
+    def __post_init__(self) -> None:
+        check_number_fields(self)
+        check_positive("radius", self.radius, unit="m")
+        _check_interval("z_min", self.z_min, "z_max", self.z_max)
+
+    def from_unit(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Map rows of the unit cube (N, 3) onto the cylinder, area-uniform on the disc."""
+        r = self.radius * np.sqrt(u[:, 0])
+        th = 2.0 * math.pi * u[:, 1]
+        z = self.z_min + (self.z_max - self.z_min) * u[:, 2]
+        return np.column_stack([r * np.cos(th), r * np.sin(th), z])
+
+    def variable_bounds(self) -> tuple[list[float], list[float]]:
+        """Box bounds of the decision variable (x) for local optimisation."""
+        R = self.radius
+        return [-R, -R, self.z_min], [R, R, self.z_max]
+
+    def constraints(self, p: ca.SX) -> tuple[list[ca.SX], list[float], list[float]]:
+        """Constraints g(p) with bounds, beyond the box: ``x^2 + y^2 <= R^2``."""
+        return [p[0] ** 2 + p[1] ** 2], [0.0], [self.radius**2]
+
+    def project(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The nearest point of the region (pulls a slightly infeasible optimum back)."""
+        out = np.array(p, dtype=float)
+        rho = math.hypot(out[0], out[1])
+        if rho > self.radius:
+            out[:2] *= self.radius / rho
+        out[2] = min(max(out[2], self.z_min), self.z_max)
+        return out
+
+    def describe(self) -> str:
+        """One line for people."""
+        return f"cylinder r <= {self.radius:g} m, z in [{self.z_min:g}, {self.z_max:g}] m"
+
+
+@dataclass(frozen=True)
+class BoxRegion:
+    """Plate positions in an axis-aligned box [m]."""
+
+    x_min: float
+    """Lower x [m]."""
+    x_max: float
+    """Upper x [m]."""
+    y_min: float
+    """Lower y [m]."""
+    y_max: float
+    """Upper y [m]."""
+    z_min: float
+    """Lower z [m]."""
+    z_max: float
+    """Upper z [m]."""
+
+    kind = "box"
+    space = "cartesian"
+
+    def __post_init__(self) -> None:
+        check_number_fields(self)
+        for a in "xyz":
+            _check_interval(f"{a}_min", getattr(self, f"{a}_min"), f"{a}_max", getattr(self, f"{a}_max"))
+
+    @property
+    def lower(self) -> NDArray[np.float64]:
+        """Lower corner [m]."""
+        return np.array([self.x_min, self.y_min, self.z_min])
+
+    @property
+    def upper(self) -> NDArray[np.float64]:
+        """Upper corner [m]."""
+        return np.array([self.x_max, self.y_max, self.z_max])
+
+    def from_unit(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Map rows of the unit cube (N, 3) onto the box."""
+        return self.lower + (self.upper - self.lower) * u[:, :3]
+
+    def variable_bounds(self) -> tuple[list[float], list[float]]:
+        """Box bounds of the decision variable (x)."""
+        return list(self.lower), list(self.upper)
+
+    def constraints(self, p: ca.SX) -> tuple[list[ca.SX], list[float], list[float]]:
+        """No constraints beyond the box."""
+        return [], [], []
+
+    def project(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Clip into the box."""
+        return np.clip(np.asarray(p, dtype=float), self.lower, self.upper)
+
+    def describe(self) -> str:
+        """One line for people."""
+        return (f"box x in [{self.x_min:g}, {self.x_max:g}], y in [{self.y_min:g}, {self.y_max:g}], "
+                f"z in [{self.z_min:g}, {self.z_max:g}] m")
+
+
+@dataclass(frozen=True)
+class JointBoxRegion(BoxRegion):
+    """Joint angles in a box [rad] (``q_min <= q <= q_max`` componentwise)."""
+
+    x_min: float = field(init=False, repr=False)
+    x_max: float = field(init=False, repr=False)
+    y_min: float = field(init=False, repr=False)
+    y_max: float = field(init=False, repr=False)
+    z_min: float = field(init=False, repr=False)
+    z_max: float = field(init=False, repr=False)
+    q_min: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Lower joint angles [rad]."""
+    q_max: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    """Upper joint angles [rad]."""
+
+    kind = "joint_box"
+    space = "joint"
+
+    def __post_init__(self) -> None:
+        for i in range(3):
+            check_finite(f"q_min[{i}]", self.q_min[i])
+            check_finite(f"q_max[{i}]", self.q_max[i])
+            _check_interval(f"q_min[{i}]", self.q_min[i], f"q_max[{i}]", self.q_max[i])
+        for k, a in enumerate("xyz"):  # reuse the box's mapping, clipping and bounds
+            object.__setattr__(self, f"{a}_min", float(self.q_min[k]))
+            object.__setattr__(self, f"{a}_max", float(self.q_max[k]))
+
+    def describe(self) -> str:
+        """One line for people."""
+        return ("joint box q in [" + ", ".join(f"{v:g}" for v in self.q_min) + "] .. ["
+                + ", ".join(f"{v:g}" for v in self.q_max) + "] rad")
+
+
+Region = Union[CylinderRegion, BoxRegion, JointBoxRegion]
+
+_KINDS: dict[str, type] = {"cylinder": CylinderRegion, "box": BoxRegion, "joint_box": JointBoxRegion}
+
+
+@dataclass(frozen=True)
+class SpeedBound:
+    """The joint speed bound V_m of Assumption 1, eq. (7), and where it came from."""
+
+    value: float
+    """V_m [rad/s]."""
+    source: str
+    """``"given"`` or ``"trajectory"``."""
+    peak: float | None = None
+    """Peak ``||qdot_d||`` of the trajectory [rad/s] (source ``"trajectory"``)."""
+    index: int | None = None
+    """Sample index of that peak."""
+    safety_factor: float | None = None
+    """The factor applied to the peak."""
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain dict for JSON."""
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class Workspace:
+    """A region of configurations and the rule giving the joint speed bound V_m.
+
+    Parameters
+    ----------
+    region : CylinderRegion, BoxRegion or JointBoxRegion
+        The set of plate positions (or joint angles); the cylinder of DESIGN.md §5 by default.
+    joint_speed_bound : float, optional
+        V_m [rad/s], given directly. When None, V_m comes from a trajectory
+        (:meth:`speed_bound`).
+    speed_safety_factor : float
+        Factor (>= 1) applied to a trajectory's peak ``||qdot_d||``; default 1.2.
+    """
+
+    region: Region = field(default_factory=CylinderRegion)
+    joint_speed_bound: float | None = None
+    speed_safety_factor: float = DEFAULT_SPEED_SAFETY_FACTOR
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.region, (CylinderRegion, BoxRegion)):
+            raise ConfigError(f"'region' must be a workspace region, got {self.region!r}")
+        if self.joint_speed_bound is not None:
+            check_positive("joint_speed_bound", self.joint_speed_bound, unit="rad/s")
+        check_finite("speed_safety_factor", self.speed_safety_factor)
+        if not self.speed_safety_factor >= 1.0:
+            raise ConfigError(f"'speed_safety_factor' must be >= 1, got {self.speed_safety_factor!r}")
+
+    @classmethod
+    def default(cls) -> "Workspace":
+        """The cylinder of DESIGN.md §5, V_m from the trajectory with factor 1.2."""
+        return cls()
+
+    @property
+    def space(self) -> str:
+        """``"cartesian"`` (points are plate positions x) or ``"joint"`` (joint angles q)."""
+        return self.region.space
+
+    def replace(self, **changes: Any) -> "Workspace":
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    # ---------------------------------------------------------------- points
+    def from_unit(self, u: ArrayLike) -> NDArray[np.float64]:
+        """Map rows of the unit cube (N, >= 3; the first three columns are used) to points."""
+        ua = np.atleast_2d(np.asarray(u, dtype=float))
+        return self.region.from_unit(ua[:, :3])
+
+    def sample(self, n: int, *, seed: int = 0) -> NDArray[np.float64]:
+        """The first ``n`` points of a scrambled Sobol sequence mapped onto the region.
+
+        Returns
+        -------
+        ndarray, shape (n, 3)
+            Plate positions [m] (Cartesian regions) or joint angles [rad].
+        """
+        return self.from_unit(sobol(3, n, seed=seed))
+
+    def joint_angles(self, model: DeltaModel, points: ArrayLike) -> NDArray[np.float64]:
+        """Joint angles (N, 3) of workspace points, every one validated.
+
+        Raises
+        ------
+        WorkspaceError
+            If a point is unreachable or near a singularity (naming the first one).
+        """
+        P = np.atleast_2d(np.asarray(points, dtype=float))
+        if self.space == "cartesian":
+            return model.check_x_batch(P)
+        model.check_q_batch(P)
+        return P.copy()
+
+    def q_expr(self, model: DeltaModel, p: ca.SX) -> ca.SX:
+        """Joint angles as a CasADi expression of the decision variable p (x or q)."""
+        return model.functions.ik(p) if self.space == "cartesian" else p
+
+    def contains(self, p: ArrayLike, *, atol: float = 1e-9) -> bool:
+        """Whether point p (x or q) lies in the region, within ``atol``."""
+        pa = np.asarray(p, dtype=float)
+        return bool(np.linalg.norm(self.region.project(pa) - pa) <= atol)
+
+    # ---------------------------------------------------------------- speed bound
+    def speed_bound(self, qd: ArrayLike | None = None) -> SpeedBound:
+        """V_m of Assumption 1: given, or from trajectory samples ``qd`` (N, 3) [rad/s].
+
+        Parameters
+        ----------
+        qd : array_like, shape (N, 3), optional
+            Desired joint speeds along the trajectory. Ignored when V_m is given.
+
+        Returns
+        -------
+        SpeedBound
+            ``peak ||qd|| * speed_safety_factor`` with the index of the peak, or the given value.
+
+        Raises
+        ------
+        ConfigError
+            If V_m is not given and no (finite, nonzero) trajectory speeds are.
+        """
+        if self.joint_speed_bound is not None:
+            return SpeedBound(float(self.joint_speed_bound), "given")
+        if qd is None:
+            raise ConfigError(
+                "the joint speed bound V_m is neither given (joint_speed_bound) nor derivable "
+                "(no trajectory)"
+            )
+        Qd = np.atleast_2d(np.asarray(qd, dtype=float))
+        if Qd.ndim != 2 or Qd.shape[1] != 3 or Qd.shape[0] == 0 or not np.all(np.isfinite(Qd)):
+            raise ConfigError(f"trajectory speeds must be a finite (N, 3) array, got shape {Qd.shape}")
+        speed = np.linalg.norm(Qd, axis=1)
+        i = int(np.argmax(speed))
+        if not speed[i] > 0:
+            raise ConfigError("the trajectory never moves: cannot derive V_m from it")
+        f = self.speed_safety_factor
+        return SpeedBound(float(speed[i] * f), "trajectory", float(speed[i]), i, f)
+
+    def describe(self) -> str:
+        """One line for people."""
+        vm = (f"V_m = {self.joint_speed_bound:g} rad/s (given)" if self.joint_speed_bound is not None
+              else f"V_m = {self.speed_safety_factor:g} x peak ||qd_d|| of the trajectory")
+        return f"{self.region.describe()}; {vm}"
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain dict (the fields of a workspace file)."""
+        reg = {"kind": self.region.kind}
+        if isinstance(self.region, JointBoxRegion):
+            reg.update(q_min=list(self.region.q_min), q_max=list(self.region.q_max))
+        else:
+            reg.update({f.name: getattr(self.region, f.name) for f in dataclasses.fields(self.region)})
+        reg["joint_speed_bound"] = self.joint_speed_bound
+        reg["speed_safety_factor"] = self.speed_safety_factor
+        return reg
+
+
+def load_workspace(path: str | Path) -> Workspace:
+    """Read a workspace from a TOML file with a ``[workspace]`` table (see the module docstring).
+
+    Raises
+    ------
+    ConfigError
+        On a malformed file, an unknown kind or key, a missing key or a value out of
+        range; the message names the file and the key.
+    """
+    doc = read_toml(path)
+    source = f"{path} [workspace]"
+    unknown = sorted(set(doc) - {"workspace"})
+    if unknown:
+        raise ConfigError(f"{path}: unknown table or key '{unknown[0]}' (expected [workspace])")
+    if "workspace" not in doc or not isinstance(doc["workspace"], dict):
+        raise ConfigError(f"{path}: missing table [workspace]")
+    table = dict(doc["workspace"])
+    kind = table.pop("kind", "cylinder")
+    if kind not in _KINDS:
+        raise ConfigError(f"{source}: 'kind' must be one of {', '.join(map(repr, _KINDS))}, got {kind!r}")
+    speed_keys = {k: table.pop(k) for k in ("joint_speed_bound", "speed_safety_factor") if k in table}
+    try:
+        region = from_mapping(_KINDS[kind], table, source, require_all=kind != "cylinder")
+        speed = from_mapping(_SpeedSettings, speed_keys, source)
+        return Workspace(region, speed.joint_speed_bound, speed.speed_safety_factor)
+    except ConfigError as exc:
+        msg = str(exc)
+        raise ConfigError(msg if msg.startswith(str(path)) else f"{source}: {msg}") from None
+
+
+@dataclass(frozen=True)
+class _SpeedSettings:
+    joint_speed_bound: float | None = None
+    speed_safety_factor: float = DEFAULT_SPEED_SAFETY_FACTOR
+
+
+def sobol(dim: int, n: int, *, seed: int = 0) -> NDArray[np.float64]:
+    """The first ``n`` points of a scrambled Sobol sequence in ``[0, 1)^dim``.
+
+    A prefix of the sequence (any ``n``, not only powers of two), so that the samples of
+    a smaller run are the first ones of a larger run.
+    """
+    return np.vstack(list(sobol_chunks(dim, n, n, seed=seed)))
+
+
+def sobol_chunks(dim: int, n: int, chunk: int, *, seed: int = 0) -> Iterator[NDArray[np.float64]]:
+    """The first ``n`` points of a scrambled Sobol sequence, in consecutive chunks of ``chunk`` rows.
+
+    Raises
+    ------
+    ConfigError
+        If ``n < 1``.
+    """
+    if n < 1:
+        raise ConfigError(f"the number of samples must be >= 1, got {n}")
+    eng = qmc.Sobol(dim, scramble=True, seed=seed)
+    done = 0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # balance warning for n not a power of 2
+        while done < n:
+            k = min(chunk, n - done)
+            yield eng.random(k)
+            done += k

@@ -1,0 +1,816 @@
+"""The constants of properties P1-P2, assumptions 1-3 and the theorem, computed from the model.
+
+The paper's theorem (section 3.2, conditions (15)-(17)) treats these as "known constants";
+here they are computed over a :class:`~delta_ctrl.workspace.Workspace`:
+
+- ``beta1 = min lambda_min(M(q))`` and ``beta2 = max lambda_max(M(q))``, property P1, eq. (4).
+  The paper writes ``beta1 <= ||M_n(q)|| <= beta2``; the proof uses them as spectral bounds
+  (``||M_n v|| <= beta2 ||v||`` in (25), and ``v^T M_n v >= beta1 ||v||^2`` for V to be
+  positive definite), so the extreme eigenvalues are what we compute.
+- ``K_c = max ||C(q, qd)||_2 / ||qd||``, property P2, eq. (5) (C is linear in qd, so this is
+  the maximum over unit qd).
+- ``K_G = max ||G(q)||``, eq. (5).
+- ``mu = max ||C(q, qd)||_2`` over the workspace and ``||qd|| <= V_m`` (the theorem's mu).
+  It is computed on its own; since C is linear in qd it equals ``K_c V_m`` exactly, which
+  the two computations confirm to within their sampling and refinement tolerances.
+- ``V_m``, Assumption 1, eq. (7): given, or the trajectory's peak ``||qd_d||`` times a stated
+  safety factor (:meth:`Workspace.speed_bound`).
+- ``alpha = max_t ||qdd_d + lambda qd_d||``, Assumption 3, eq. (9), along trajectory samples.
+- ``l_d = max ||d||``, Assumption 2, eq. (8), with d of eq. (3)::
+
+      d = Delta M(q) qdd + Delta C(q, qd) qd + Delta G(q) + w,   Delta X = X_true - X_nominal,
+      w = b qd + c + w_ext,   |c_i| <= f_c,   ||w_ext|| <= w_max,
+
+  over the workspace, ``||qd|| <= V_m``, the mass and payload ranges of the
+  :class:`~delta_ctrl.mismatch.Mismatch`, and the real accelerations: either
+  ``||qdd|| <= acceleration_bound`` when the mismatch states one, or (default) every
+  ``qdd = M_true^-1 (tau - C_true qd - G_true - w)`` with ``|tau_i| <= torque_limit``. The
+  Coulomb term is relaxed to the box ``|c_i| <= f_c`` (it covers sgn(qd) and stiction).
+  The true M, C, G are affine in the masses, and are obtained from the model built for
+  the nominal robot and for robots with one mass changed, never from a second copy of the
+  equations.
+
+Method (each bound): a scrambled Sobol sequence over the workspace and the auxiliary
+variables (sampled where their extreme lies: unit speed directions on the sphere; for mu
+and l_d speeds on the sphere ``||qd|| = V_m``, as ``||C(q, s v)|| = s ||C(q, v)||``; since d
+is affine in tau, the Coulomb term and w_ext, those at the vertices of their boxes and on
+the sphere of their ball, where the maximum of the norm of an affine map lies; the masses
+anywhere in their box), the refinement then searching the whole sets, evaluated in batches through the model's CasADi Functions (``Function.map``,
+JIT-compiled when a C compiler is present), with the running extreme recorded at 10^4,
+10^5 and 10^6 samples; then local optimisation (IPOPT through ``casadi.nlpsol``, exact
+Hessians) from a few of the best, well separated samples. Norms and extreme eigenvalues
+become smooth objectives through unit vectors: ``lambda_max(M) = max_{|w|<=1} w^T M w``,
+``||A||_2^2 = max_{|w|<=1} |A w|^2``, ``lambda_min(M) = min_{|w|=1} w^T M w``. Each optimum
+is projected into the feasible set and evaluated again exactly; it replaces the best
+sample only if it is better. The reported point reproduces the reported value.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import ConfigError, WorkspaceError
+from .mismatch import Mismatch
+from .model import DeltaModel
+from .numeric import evaluate_dense, jit_options
+from .workspace import SpeedBound, Workspace, sobol_chunks
+
+__all__ = [
+    "Bound",
+    "Bounds",
+    "BoundsEngine",
+    "compute_bounds",
+    "alpha_bound",
+    "speed_bound",
+    "CHECKPOINTS",
+    "BOUND_NAMES",
+]
+
+#: Sample counts at which the running extreme of each bound is recorded.
+CHECKPOINTS: tuple[int, ...] = (10**4, 10**5, 10**6)
+
+#: The bounds of the certificate, in the order of the JSON and the tables.
+BOUND_NAMES: tuple[str, ...] = ("beta1", "beta2", "K_c", "K_G", "mu", "V_m", "alpha", "l_d")
+
+_UNITS = {
+    "beta1": "kg m^2", "beta2": "kg m^2", "K_c": "kg m^2", "K_G": "N m", "mu": "N m s/rad",
+    "V_m": "rad/s", "alpha": "rad/s^2", "l_d": "N m",
+}
+_DESCRIPTIONS = {
+    "beta1": "min lambda_min(M(q))",
+    "beta2": "max lambda_max(M(q))",
+    "K_c": "max ||C(q,qd)||_2 / ||qd||",
+    "K_G": "max ||G(q)||",
+    "mu": "max ||C(q,qd)||_2, ||qd|| <= V_m",
+    "V_m": "joint speed bound (A1)",
+    "alpha": "max ||qdd_d + lambda qd_d|| (A3)",
+    "l_d": "max ||d|| of eq. (3) (A2)",
+}
+
+_CHUNK = 50_000
+_POOL = 64
+_STARTS = 3
+_IPOPT = {
+    "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 200,
+    "ipopt.tol": 1e-10, "ipopt.acceptable_tol": 1e-8, "error_on_fail": False,
+    "show_eval_warnings": False,
+}
+
+
+# ---------------------------------------------------------------------------- results
+@dataclass(frozen=True)
+class Bound:
+    """One computed bound: its value, where it is attained, and how it converged.
+
+    Attributes
+    ----------
+    name : str
+        One of :data:`BOUND_NAMES`.
+    value : float
+        The bound (the best of the samples and the refinement).
+    argmax : dict
+        The point where ``value`` is attained (for beta1, the minimiser): ``q`` [rad],
+        ``x`` [m] for Cartesian workspaces, and ``qd``, ``params`` ... where relevant.
+    convergence : tuple of (str, float)
+        ``("10000", v), ("100000", v), ..., ("refined", v)``: the running extreme after
+        that many samples, then after local refinement.
+    unit : str
+        SI unit of the value.
+    """
+
+    name: str
+    value: float
+    argmax: dict[str, Any]
+    convergence: tuple[tuple[str, float], ...] = ()
+    unit: str = ""
+
+    @property
+    def description(self) -> str:
+        """What the bound is, in one line."""
+        return _DESCRIPTIONS.get(self.name, self.name)
+
+    def as_dict(self) -> dict[str, Any]:
+        """``{"value", "argmax", "convergence", "unit", "description"}`` for JSON."""
+        return {
+            "value": self.value,
+            "argmax": self.argmax,
+            "convergence": {k: v for k, v in self.convergence},
+            "unit": self.unit,
+            "description": self.description,
+        }
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """All bounds of the certificate (those that could be computed; others are None)."""
+
+    beta1: Bound
+    beta2: Bound
+    K_c: Bound
+    K_G: Bound
+    mu: Bound | None = None
+    V_m: Bound | None = None
+    alpha: Bound | None = None
+    l_d: Bound | None = None
+    workspace: Workspace = field(default_factory=Workspace)
+    mismatch: Mismatch | None = None
+    samples: int = 0
+    lam: float | None = None
+    """The lambda alpha was computed with."""
+    seconds: float = 0.0
+    """Wall time of the computation [s]."""
+
+    def get(self, name: str) -> Bound | None:
+        """The bound called ``name`` (None when it was not computed)."""
+        return getattr(self, name)
+
+    def values(self) -> dict[str, float]:
+        """``{name: value}`` of the computed bounds."""
+        return {n: b.value for n in BOUND_NAMES if (b := self.get(n)) is not None}
+
+    def as_dict(self) -> dict[str, Any]:
+        """``{name: {"value", "argmax", ...}}`` of the computed bounds, for JSON."""
+        return {n: b.as_dict() for n in BOUND_NAMES if (b := self.get(n)) is not None}
+
+
+# ---------------------------------------------------------------------------- helpers
+def _sphere(u: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Area-uniform unit vectors from two unit-cube columns."""
+    z = 2.0 * u[:, 0] - 1.0
+    phi = 2.0 * math.pi * u[:, 1]
+    s = np.sqrt(np.clip(1.0 - z * z, 0.0, None))
+    return np.column_stack([s * np.cos(phi), s * np.sin(phi), z])
+
+
+def _vertex(u: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Vertices of the cube [-1, 1]^k from k unit-cube columns (the sign of 2u - 1)."""
+    return np.where(u < 0.5, -1.0, 1.0)
+
+
+def _spectral_norm(A: NDArray[np.float64]) -> NDArray[np.float64]:
+    """||A_k||_2 of a stack (N, 3, 3)."""
+    AtA = np.einsum("nji,njk->nik", A, A)
+    return np.sqrt(np.clip(np.linalg.eigvalsh(AtA)[:, -1], 0.0, None))
+
+
+def _clip_ball(v: NDArray[np.float64], radius: float) -> NDArray[np.float64]:
+    n = float(np.linalg.norm(v))
+    return v * (radius / n) if n > radius else v
+
+
+def _progress(enabled: bool) -> Callable[[str], None]:
+    if not enabled:
+        return lambda msg: None
+
+    def show(msg: str) -> None:
+        sys.stderr.write("\r" + msg.ljust(60))
+        sys.stderr.flush()
+
+    return show
+
+
+def _compile(fn: ca.Function, jit: bool) -> ca.Function:
+    """``fn`` (SX) compiled to C when ``jit`` (as the model's batched path); else as it is."""
+    if jit:
+        try:
+            return ca.Function(fn.name() + "_jit", fn.sx_in(), fn.call(fn.sx_in()), jit_options(("-O1",)))
+        except RuntimeError:  # no working compiler: the virtual machine
+            pass
+    return fn
+
+
+# ---------------------------------------------------------------------------- the engine
+@dataclass
+class _Spec:
+    """One sampled bound: how to evaluate a batch of states and how to refine one."""
+
+    name: str
+    sense: str  # "max" or "min"
+    blocks: tuple[str, ...]  # state blocks besides "p"
+    dims: int  # unit-cube columns used (prefix)
+    nlp: Any = None
+    nlp_meta: dict[str, Any] = field(default_factory=dict)
+
+
+class BoundsEngine:
+    """Evaluates and maximises the bounds for one model, workspace and mismatch.
+
+    Built once, it caches the batched functions and the IPOPT solvers, so that repeated
+    computations (e.g. l_d at several V_m for the envelope of the certificate) are cheap.
+
+    Parameters
+    ----------
+    model : DeltaModel
+        The nominal model.
+    workspace : Workspace, optional
+        Default :meth:`Workspace.default`.
+    mismatch : Mismatch, optional
+        Default :meth:`Mismatch.default`.
+    """
+
+    def __init__(self, model: DeltaModel, workspace: Workspace | None = None,
+                 mismatch: Mismatch | None = None) -> None:
+        self.model = model
+        self.workspace = workspace if workspace is not None else Workspace.default()
+        self.mismatch = mismatch if mismatch is not None else Mismatch.default()
+        self._box = self.mismatch.parameter_box(model.params)
+        self._specs = {
+            "beta1": _Spec("beta1", "min", (), 3),
+            "beta2": _Spec("beta2", "max", (), 3),
+            "K_c": _Spec("K_c", "max", ("v",), 5),
+            "K_G": _Spec("K_G", "max", (), 3),
+            "mu": _Spec("mu", "max", ("qd",), 6),
+            "l_d": _Spec("l_d", "max", ("qd", "theta", "a", "c", "w"), 21),
+        }
+        self._d_fun: ca.Function | None = None
+        self._d_mapped: dict[int, ca.Function] = {}
+
+    # ------------------------------------------------------------ the disturbance of eq. (3)
+    @property
+    def torque_mode(self) -> bool:
+        """True when qdd is bounded through the torque limit (no acceleration_bound given)."""
+        return self.mismatch.acceleration_bound is None
+
+    def _d_expr(self, q: ca.SX, qd: ca.SX, theta: ca.SX, a: ca.SX, c: ca.SX, w: ca.SX) -> ca.SX:
+        """d of eq. (3) as an expression (see the module docstring)."""
+        p0 = self.model.params
+        f0 = self.model.functions
+        M0, C0, G0 = f0.mass_matrix(q), f0.coriolis_matrix(q, qd), f0.gravity(q)
+        dM = ca.SX.zeros(3, 3)
+        dC = ca.SX.zeros(3, 3)
+        dG = ca.SX.zeros(3, 1)
+        for k, name in enumerate(self.mismatch.parameter_names):
+            nominal = getattr(p0, name)
+            step = nominal if nominal > 0 else 0.1
+            fk = self._basis(name, nominal + step).functions
+            scale = (theta[k] - nominal) / step
+            dM += scale * (fk.mass_matrix(q) - M0)
+            dC += scale * (fk.coriolis_matrix(q, qd) - C0)
+            dG += scale * (fk.gravity(q) - G0)
+        w_total = self.mismatch.viscous_friction * qd + c + w
+        if self.torque_mode:
+            qdd = ca.solve(M0 + dM, a - (C0 + dC) @ qd - (G0 + dG) - w_total)
+        else:
+            qdd = a
+        return dM @ qdd + dC @ qd + dG + w_total
+
+    def _basis(self, name: str, value: float) -> DeltaModel:
+        return DeltaModel(self.model.params.replace(**{name: value}), jit=False)
+
+    def _disturbance(self, Q, QD, TH, A, Cc, W) -> NDArray[np.float64]:
+        if self._d_fun is None:
+            s = [ca.SX.sym(n, k) for n, k in (("q", 3), ("qd", 3), ("theta", 6), ("a", 3), ("c", 3), ("w", 3))]
+            self._d_fun = _compile(ca.Function("disturbance", s, [ca.cse(self._d_expr(*s))]), self.model.jit)
+        n = Q.shape[0]
+        fn = self._d_mapped.get(n)
+        if fn is None:
+            fn = self._d_mapped[n] = self._d_fun.map(n, "thread", max(1, min(2, os.cpu_count() or 1)))
+        return evaluate_dense(fn, [Q, QD, TH, A, Cc, W])[0].T
+
+    # ------------------------------------------------------------ states
+    def _decode(self, U: NDArray[np.float64], V_m: float, name: str) -> dict[str, NDArray[np.float64]]:
+        """Unit-cube rows to the states of bound ``name``: p, and v (unit), qd, theta, a, c, w.
+
+        mu: speeds on the sphere ``||qd|| = V_m`` (C is linear in qd); l_d: in the ball
+        (d is not homogeneous in qd, its maximum may lie inside).
+        """
+        mm = self.mismatch
+        st = {"p": self.workspace.from_unit(U[:, :3])}
+        if name == "K_c":
+            st["v"] = _sphere(U[:, 3:5])
+        elif name == "mu":
+            st["qd"] = V_m * _sphere(U[:, 4:6])
+        elif name == "l_d":
+            st["qd"] = (V_m * np.cbrt(U[:, 3]))[:, None] * _sphere(U[:, 4:6])
+            lo, hi = self._box
+            st["theta"] = np.where(U[:, 6:12] < 0.5, lo, hi)
+            if self.torque_mode:
+                st["a"] = self.model.params.torque_limit * _vertex(U[:, 12:15])
+            else:
+                st["a"] = float(mm.acceleration_bound) * _sphere(U[:, 12:14])
+            st["c"] = mm.coulomb_friction * _vertex(U[:, 15:18])
+            st["w"] = mm.disturbance_bound * _sphere(U[:, 18:20])
+        return st
+
+    def evaluate(self, name: str, state: dict[str, NDArray[np.float64]],
+                 Q: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+        """The value of bound ``name`` at a batch of states (rows), exactly.
+
+        Parameters
+        ----------
+        name : str
+            One of beta1, beta2, K_c, K_G, mu, l_d.
+        state : dict of ndarray
+            ``p`` (N, 3) workspace points and the blocks the bound needs
+            (``v`` unit speed directions for K_c; ``qd``; ``theta``, ``a``, ``c``, ``w`` for l_d).
+        Q : ndarray, optional
+            The joint angles of ``p`` when already known (validated).
+
+        Raises
+        ------
+        WorkspaceError
+            If a point is unreachable or near a singularity.
+        """
+        m = self.model
+        if Q is None:
+            Q = self.workspace.joint_angles(m, state["p"])
+        if name in ("beta1", "beta2"):
+            eig = np.linalg.eigvalsh(m.batch("mass_matrix", Q, check=False))
+            return eig[:, 0] if name == "beta1" else eig[:, -1]
+        if name == "K_G":
+            return np.linalg.norm(m.batch("gravity", Q, check=False), axis=1)
+        if name == "K_c":
+            v = state["v"] / np.linalg.norm(state["v"], axis=1, keepdims=True)
+            return _spectral_norm(m.batch("coriolis_matrix", Q, v, check=False))
+        if name == "mu":
+            return _spectral_norm(m.batch("coriolis_matrix", Q, state["qd"], check=False))
+        if name == "l_d":
+            d = self._disturbance(Q, state["qd"], state["theta"], state["a"], state["c"], state["w"])
+            return np.linalg.norm(d, axis=1)
+        raise ValueError(f"unknown bound {name!r}")
+
+    # ------------------------------------------------------------ sampling
+    def sample(self, names: Sequence[str], n: int, *, V_m: float | None = None, seed: int = 0,
+               checkpoints: Sequence[int] = CHECKPOINTS, show_progress: bool | None = None
+               ) -> dict[str, tuple[list[tuple[str, float]], list[tuple[float, NDArray[np.float64]]]]]:
+        """Sample bounds ``names`` at the first ``n`` points of one Sobol sequence.
+
+        Returns
+        -------
+        dict
+            For each name: the record ``[(str(k), extreme after k samples), ...]`` at the
+            checkpoints below ``n`` and at ``n``, and a pool of the best
+            ``(value, unit-cube row)`` for refinement.
+        """
+        if n < 1:
+            raise ConfigError(f"the number of samples must be >= 1, got {n}")
+        if any(self._specs[k].blocks and "qd" in self._specs[k].blocks for k in names) and V_m is None:
+            raise ConfigError("mu and l_d need the joint speed bound V_m")
+        dim = max(self._specs[k].dims for k in names)
+        marks = sorted({c for c in checkpoints if c < n} | {n})
+        sign = {k: (1.0 if self._specs[k].sense == "max" else -1.0) for k in names}
+        best = {k: -math.inf for k in names}
+        record: dict[str, list[tuple[str, float]]] = {k: [] for k in names}
+        pool: dict[str, tuple[NDArray[np.float64], NDArray[np.float64]]] = {
+            k: (np.empty(0), np.empty((0, dim))) for k in names}
+        show = _progress(sys.stderr.isatty() if show_progress is None else show_progress)
+        done = 0
+        for U in sobol_chunks(dim, n, _CHUNK, seed=seed):
+            Q = self.workspace.joint_angles(self.model, self.workspace.from_unit(U[:, :3]))
+            for k in names:
+                st = self._decode(U, V_m if V_m is not None else 1.0, k)
+                vals = sign[k] * self.evaluate(k, st, Q)
+                if not np.all(np.isfinite(vals)):
+                    i = int(np.argmax(~np.isfinite(vals)))
+                    raise WorkspaceError(f"{k}: not finite at sample {done + i} (p = {st['p'][i]})")
+                for c in marks:
+                    if done < c <= done + len(vals):
+                        record[k].append((str(c), sign[k] * max(best[k], float(vals[: c - done].max()))))
+                best[k] = max(best[k], float(vals.max()))
+                top = np.argsort(vals)[-_POOL:]
+                pv, pu = pool[k]
+                pv, pu = np.concatenate([pv, vals[top]]), np.vstack([pu, U[top]])
+                keep = np.argsort(pv)[-_POOL:]
+                pool[k] = (pv[keep], pu[keep])
+            done += len(U)
+            show(f"bounds: {done}/{n} samples")
+        show("")
+        if sys.stderr.isatty() if show_progress is None else show_progress:
+            sys.stderr.write("\r")
+        out = {}
+        for k in names:
+            pv, pu = pool[k]
+            order = np.argsort(pv)[::-1]
+            out[k] = (record[k], [(sign[k] * float(pv[i]), pu[i]) for i in order])
+        return out
+
+    # ------------------------------------------------------------ refinement
+    def _nlp(self, name: str) -> tuple[ca.Function, dict[str, Any]]:
+        spec = self._specs[name]
+        if spec.nlp is not None:
+            return spec.nlp, spec.nlp_meta
+        reg = self.workspace.region
+        p = ca.SX.sym("p", 3)
+        q = self.workspace.q_expr(self.model, p)
+        f = self.model.functions
+        V = ca.SX.sym("V")  # the speed bound, a parameter
+        blocks: dict[str, ca.SX] = {"p": p}
+        lbx, ubx = [list(b) for b in reg.variable_bounds()]
+        g_list, lbg, ubg = (list(x) for x in reg.constraints(p))
+
+        def add(key: str, size: int, lo: float | Sequence[float], hi: float | Sequence[float]) -> ca.SX:
+            s = ca.SX.sym(key, size)
+            blocks[key] = s
+            lbx.extend(np.broadcast_to(lo, (size,)).tolist())
+            ubx.extend(np.broadcast_to(hi, (size,)).tolist())
+            return s
+
+        def norm_le(s: ca.SX, r2: ca.SX | float, equal: bool = False) -> None:
+            # ||s||^2 <= r2, or = r2 where the objective is homogeneous in s: its maximum is
+            # on the sphere, and the equality keeps IPOPT away from the saddle at s = 0.
+            g_list.append(ca.sumsqr(s) - r2)
+            lbg.append(0.0 if equal else -ca.inf)
+            ubg.append(0.0)
+
+        if name in ("beta1", "beta2"):
+            wv = add("u", 3, -1.0, 1.0)
+            obj = ca.dot(wv, f.mass_matrix(q) @ wv)
+            norm_le(wv, 1.0, equal=True)
+        elif name == "K_G":
+            obj = ca.sumsqr(f.gravity(q))
+        elif name in ("K_c", "mu"):
+            key = "v" if name == "K_c" else "qd"
+            vel = add(key, 3, -ca.inf, ca.inf)
+            wv = add("u", 3, -1.0, 1.0)
+            norm_le(vel, 1.0 if name == "K_c" else V**2, equal=True)
+            norm_le(wv, 1.0, equal=True)
+            obj = ca.sumsqr(f.coriolis_matrix(q, vel) @ wv)
+        elif name == "l_d":
+            mm = self.mismatch
+            qd = add("qd", 3, -ca.inf, ca.inf)
+            norm_le(qd, V**2)
+            lo, hi = self._box
+            th = add("theta", 6, lo, hi)
+            if self.torque_mode:
+                tl = self.model.params.torque_limit
+                a = add("a", 3, -tl, tl)
+            else:
+                a = add("a", 3, -ca.inf, ca.inf)
+                norm_le(a, float(mm.acceleration_bound) ** 2, equal=True)  # d is affine in a
+            c = add("c", 3, -mm.coulomb_friction, mm.coulomb_friction)
+            w = add("w", 3, -ca.inf, ca.inf)
+            norm_le(w, mm.disturbance_bound**2, equal=mm.disturbance_bound > 0)  # and in w
+            obj = ca.sumsqr(self._d_expr(q, qd, th, a, c, w))
+        else:
+            raise ValueError(f"unknown bound {name!r}")
+        z = ca.vertcat(*blocks.values())
+        sense = -1.0 if spec.sense == "max" else 1.0
+        scale = ca.SX.sym("scale")  # the objective at the start: IPOPT works on O(1) numbers
+        prob = {"x": z, "f": ca.cse(sense * obj / scale), "p": ca.vertcat(V, scale), "g": ca.vertcat(*g_list) if g_list else ca.SX(0, 1)}
+        solver = ca.nlpsol(f"refine_{name}", "ipopt", prob, _IPOPT)
+        sizes = {k: int(v.numel()) for k, v in blocks.items()}
+        meta = {"sizes": sizes, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
+        spec.nlp, spec.nlp_meta = solver, meta
+        return solver, meta
+
+    def _aux_start(self, name: str, state: dict[str, NDArray[np.float64]], Q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Initial unit vector u of the NLP: the extreme eigen-/singular vector at the start."""
+        m = self.model
+        if name in ("beta1", "beta2"):
+            lam, vec = np.linalg.eigh(m.batch("mass_matrix", Q, check=False)[0])
+            return vec[:, 0 if name == "beta1" else -1]
+        vel = state["v" if name == "K_c" else "qd"]
+        C = m.batch("coriolis_matrix", Q, vel, check=False)[0]
+        return np.linalg.svd(C)[2][0]
+
+    def refine(self, name: str, starts: Sequence[dict[str, NDArray[np.float64]]], *,
+               V_m: float | None = None) -> list[tuple[float, dict[str, NDArray[np.float64]]]]:
+        """Local optimisation of bound ``name`` from the states ``starts`` (one point each).
+
+        Returns
+        -------
+        list of (value, state)
+            For each start, the exact value at the projected optimum and that state.
+        """
+        solver, meta = self._nlp(name)
+        V = float(V_m) if V_m is not None else 1.0
+        results = []
+        for start in starts:
+            st = {k: np.atleast_2d(v)[:1] for k, v in self._project(
+                {k: np.atleast_2d(v)[0] for k, v in start.items()}, V).items()}
+            Q = self.workspace.joint_angles(self.model, st["p"])
+            parts = []
+            for key in meta["sizes"]:
+                if key == "u":
+                    parts.append(self._aux_start(name, st, Q))
+                else:
+                    parts.append(st[key][0])
+            start_value = float(self.evaluate(name, st, Q)[0])
+            obj_scale = start_value if name in ("beta1", "beta2") else start_value**2
+            sol = solver(x0=np.concatenate(parts), p=[V, max(obj_scale, 1e-300)], lbx=meta["lbx"], ubx=meta["ubx"],
+                         lbg=meta["lbg"], ubg=meta["ubg"])
+            z = np.asarray(sol["x"], dtype=float).ravel()
+            if not np.all(np.isfinite(z)):
+                continue
+            new: dict[str, NDArray[np.float64]] = {}
+            i = 0
+            for key, size in meta["sizes"].items():
+                new[key] = z[i:i + size]
+                i += size
+            new.pop("u", None)
+            new = self._project(new, V)
+            try:
+                val = float(self.evaluate(name, {k: v[None, :] for k, v in new.items()})[0])
+            except WorkspaceError:
+                if self.workspace.contains(new["p"]):
+                    raise
+                continue
+            if math.isfinite(val):
+                results.append((val, new))
+        return results
+
+    def _project(self, st: dict[str, NDArray[np.float64]], V: float) -> dict[str, NDArray[np.float64]]:
+        """Pull an optimum back into the feasible set (IPOPT may overshoot by its tolerance)."""
+        mm = self.mismatch
+        out = dict(st)
+        out["p"] = self.workspace.region.project(st["p"])
+        if "v" in st:
+            n = np.linalg.norm(st["v"])
+            out["v"] = st["v"] / n if n > 0 else np.array([1.0, 0.0, 0.0])
+        if "qd" in st:
+            out["qd"] = _clip_ball(st["qd"], V)
+        if "theta" in st:
+            out["theta"] = np.clip(st["theta"], *self._box)
+            if self.torque_mode:
+                tl = self.model.params.torque_limit
+                out["a"] = np.clip(st["a"], -tl, tl)
+            else:
+                out["a"] = _clip_ball(st["a"], float(mm.acceleration_bound))
+            out["c"] = np.clip(st["c"], -mm.coulomb_friction, mm.coulomb_friction)
+            out["w"] = _clip_ball(st["w"], mm.disturbance_bound)
+        return out
+
+    # ------------------------------------------------------------ one bound, start to end
+    def compute(self, names: Sequence[str], samples: int = 10**6, *, V_m: float | None = None,
+                refine: bool = True, seed: int = 0, show_progress: bool | None = None,
+                starts: int = _STARTS, extra_starts: Mapping[str, Sequence[dict[str, Any]]] | None = None
+                ) -> dict[str, Bound]:
+        """Sample, refine and package bounds ``names``.
+
+        Parameters
+        ----------
+        names : sequence of str
+            Among beta1, beta2, K_c, K_G, mu, l_d.
+        samples : int
+            Number of Sobol samples (running extremes are recorded at 10^4, 10^5, 10^6
+            below it, and at it).
+        V_m : float, optional
+            The joint speed bound [rad/s]; required for mu and l_d.
+        refine : bool
+            Run the local optimisation from the best samples (default).
+        seed : int
+            Seed of the scrambling.
+        show_progress : bool, optional
+            Progress on stderr; default when stderr is a terminal.
+        starts : int
+            Number of well separated best samples the refinement starts from (default 3).
+        extra_starts : mapping, optional
+            More starting points per bound, as reported argmax dicts (e.g. the optimum
+            found for another V_m, whose speeds are then scaled to ``V_m``).
+        """
+        sampled = self.sample(names, samples, V_m=V_m, seed=seed, show_progress=show_progress)
+        out = {}
+        for k in names:
+            record, pool = sampled[k]
+            sign = 1.0 if self._specs[k].sense == "max" else -1.0
+            best_val, best_u = pool[0]
+            best_state = {key: v[0] for key, v in self._decode(best_u[None, :], V_m or 1.0, k).items()}
+            conv = list(record)
+            if refine:
+                begin = [self._decode(u[None, :], V_m or 1.0, k) for u in _separated([u for _, u in pool], starts)]
+                begin += [self.state_of(a, V_m) for a in (extra_starts or {}).get(k, ())]
+                for val, st in self.refine(k, begin, V_m=V_m):
+                    if sign * val > sign * best_val:
+                        best_val, best_state = val, st
+                conv.append(("refined", best_val))
+            out[k] = Bound(k, float(best_val), self._argmax(k, best_state), tuple(conv), _UNITS[k])
+        return out
+
+    def _argmax(self, name: str, st: dict[str, NDArray[np.float64]]) -> dict[str, Any]:
+        needed = {"beta1": (), "beta2": (), "K_G": (), "K_c": ("v",), "mu": ("qd",),
+                  "l_d": ("qd", "theta", "a", "c", "w")}[name]
+        p = np.asarray(st["p"], dtype=float)
+        q = self.workspace.joint_angles(self.model, p[None, :])[0]
+        out: dict[str, Any] = {"q": q.tolist()}
+        if self.workspace.space == "cartesian":
+            out["x"] = p.tolist()
+        for key in needed:
+            v = np.asarray(st[key], dtype=float)
+            if key == "v":
+                out["qd_direction"] = v.tolist()
+            elif key == "theta":
+                out["params"] = dict(zip(self.mismatch.parameter_names, v.tolist()))
+            elif key == "a":
+                out["tau" if self.torque_mode else "qdd"] = v.tolist()
+            elif key == "c":
+                out["coulomb"] = v.tolist()
+            elif key == "w":
+                out["w_ext"] = v.tolist()
+            else:
+                out[key] = v.tolist()
+        return out
+
+    def state_of(self, argmax: Mapping[str, Any], V_m: float | None = None) -> dict[str, NDArray[np.float64]]:
+        """The state (rows of one point) of a reported ``argmax``; speeds scaled to ``V_m`` if given."""
+        p = np.asarray(argmax.get("x", argmax["q"]), dtype=float)
+        st: dict[str, NDArray[np.float64]] = {"p": p[None, :]}
+        keys = {"qd_direction": "v", "qd": "qd", "tau": "a", "qdd": "a", "coulomb": "c", "w_ext": "w"}
+        for src, dst in keys.items():
+            if src in argmax:
+                st[dst] = np.asarray(argmax[src], dtype=float)[None, :]
+        if "params" in argmax:
+            st["theta"] = np.array([argmax["params"][n] for n in self.mismatch.parameter_names])[None, :]
+        if V_m is not None and "qd" in st:
+            n = float(np.linalg.norm(st["qd"]))
+            if n > 0:
+                st["qd"] = st["qd"] * (V_m / n)
+        return st
+
+    def value_at(self, name: str, argmax: Mapping[str, Any]) -> float:
+        """Evaluate bound ``name`` again at a reported ``argmax`` (a check that it reproduces)."""
+        return float(self.evaluate(name, self.state_of(argmax))[0])
+
+
+def _separated(rows: Sequence[NDArray[np.float64]], k: int = _STARTS, min_dist: float = 0.1) -> list[NDArray[np.float64]]:
+    """Up to ``k`` of ``rows`` (best first), each at least ``min_dist`` from those chosen (workspace columns)."""
+    chosen: list[NDArray[np.float64]] = []
+    for u in rows:
+        if all(np.linalg.norm(u[:3] - c[:3]) >= min_dist for c in chosen):
+            chosen.append(u)
+        if len(chosen) == k:
+            break
+    return chosen
+
+
+# ---------------------------------------------------------------------------- trajectory bounds
+def alpha_bound(qd: ArrayLike, qdd: ArrayLike, lam: float, t: ArrayLike | None = None) -> Bound:
+    """alpha of Assumption 3, eq. (9): ``max_t ||qdd_d(t) + lambda qd_d(t)||`` over samples.
+
+    Parameters
+    ----------
+    qd, qdd : array_like, shape (N, 3)
+        Desired joint speeds [rad/s] and accelerations [rad/s^2] along the trajectory.
+    lam : float
+        lambda [1/s] of the sliding variable.
+    t : array_like, shape (N,), optional
+        Sample times [s], reported with the argmax.
+
+    Raises
+    ------
+    ConfigError
+        On arrays of the wrong shape or non-finite values.
+    """
+    Qd = _samples(qd, "qd")
+    Qdd = _samples(qdd, "qdd")
+    if Qd.shape != Qdd.shape:
+        raise ConfigError(f"qd and qdd must have the same shape, got {Qd.shape} and {Qdd.shape}")
+    if not (math.isfinite(lam) and lam > 0):
+        raise ConfigError(f"'lam' must be > 0, got {lam!r}")
+    vals = np.linalg.norm(Qdd + lam * Qd, axis=1)
+    i = int(np.argmax(vals))
+    arg: dict[str, Any] = {"index": i, "qd": Qd[i].tolist(), "qdd": Qdd[i].tolist(), "lam": float(lam)}
+    if t is not None:
+        arg["t"] = float(np.asarray(t, dtype=float)[i])
+    return Bound("alpha", float(vals[i]), arg, ((f"trajectory ({len(vals)} samples)", float(vals[i])),),
+                 _UNITS["alpha"])
+
+
+def speed_bound(workspace: Workspace, qd: ArrayLike | None = None, t: ArrayLike | None = None) -> Bound:
+    """V_m of Assumption 1 as a :class:`Bound` (see :meth:`Workspace.speed_bound`)."""
+    sb: SpeedBound = workspace.speed_bound(None if qd is None else _samples(qd, "qd"))
+    arg = sb.as_dict()
+    if sb.index is not None and t is not None:
+        arg["t"] = float(np.asarray(t, dtype=float)[sb.index])
+    return Bound("V_m", sb.value, arg, ((sb.source, sb.value),), _UNITS["V_m"])
+
+
+def _samples(a: ArrayLike, name: str) -> NDArray[np.float64]:
+    arr = np.asarray(a, dtype=float)
+    if arr.ndim != 2 or arr.shape[1] != 3 or arr.shape[0] == 0:
+        raise ConfigError(f"'{name}' must have shape (N, 3), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(f"'{name}' has non-finite values")
+    return arr
+
+
+# ---------------------------------------------------------------------------- everything
+def compute_bounds(
+    model: DeltaModel,
+    workspace: Workspace | None = None,
+    *,
+    mismatch: Mismatch | None = None,
+    qd_d: ArrayLike | None = None,
+    qdd_d: ArrayLike | None = None,
+    t: ArrayLike | None = None,
+    lam: float | None = None,
+    samples: int = 10**6,
+    refine: bool = True,
+    seed: int = 0,
+    show_progress: bool | None = None,
+    engine: BoundsEngine | None = None,
+) -> Bounds:
+    """Every bound of the certificate that the inputs allow.
+
+    beta1, beta2, K_c and K_G always; V_m when the workspace gives it or a trajectory
+    (``qd_d``) is passed; mu and l_d when V_m is known; alpha when ``qd_d``, ``qdd_d`` and
+    ``lam`` are passed.
+
+    Parameters
+    ----------
+    model : DeltaModel
+        The nominal model.
+    workspace : Workspace, optional
+        Default: the cylinder of DESIGN.md §5.
+    mismatch : Mismatch, optional
+        The mismatch model for l_d; default :meth:`Mismatch.default`.
+    qd_d, qdd_d : array_like, shape (N, 3), optional
+        Desired joint speeds and accelerations along the trajectory.
+    t : array_like, shape (N,), optional
+        Their times [s].
+    lam : float, optional
+        lambda of the gains, for alpha.
+    samples : int
+        Sobol samples per bound (default 10^6).
+    refine : bool
+        Local optimisation after the sampling (default True).
+    seed : int
+        Scrambling seed.
+    show_progress : bool, optional
+        Progress on stderr; default: when stderr is a terminal.
+    engine : BoundsEngine, optional
+        A prepared engine for the same model, workspace and mismatch (reuses its caches).
+
+    Returns
+    -------
+    Bounds
+
+    Raises
+    ------
+    WorkspaceError
+        If a workspace point is unreachable or near a singularity.
+    ConfigError
+        On malformed trajectory samples or sample counts.
+    """
+    t0 = time.perf_counter()
+    eng = engine if engine is not None else BoundsEngine(model, workspace, mismatch)
+    ws = eng.workspace
+    V_bound = None
+    if ws.joint_speed_bound is not None or qd_d is not None:
+        V_bound = speed_bound(ws, qd_d, t)
+    names = ["beta1", "beta2", "K_c", "K_G"] + (["mu", "l_d"] if V_bound is not None else [])
+    got = eng.compute(names, samples, V_m=V_bound.value if V_bound else None, refine=refine,
+                      seed=seed, show_progress=show_progress)
+    alpha = None
+    if qd_d is not None and qdd_d is not None and lam is not None:
+        alpha = alpha_bound(qd_d, qdd_d, lam, t)
+    return Bounds(
+        got["beta1"], got["beta2"], got["K_c"], got["K_G"], got.get("mu"), V_bound, alpha, got.get("l_d"),
+        workspace=ws, mismatch=eng.mismatch, samples=int(samples), lam=lam,
+        seconds=time.perf_counter() - t0,
+    )
+
+
+def replace_bound(bounds: Bounds, **changes: Bound) -> Bounds:
+    """A copy of ``bounds`` with some bounds replaced."""
+    return dataclasses.replace(bounds, **changes)

@@ -1,0 +1,201 @@
+"""Tests of delta_ctrl.bounds against an independent brute-force grid over the numpy wrappers.
+
+The grid is plain numpy over ``DeltaModel``'s checked per-point wrappers (``ik``,
+``mass_matrix``, ``gravity``, ``coriolis_matrix``, ``forward_dynamics``) and, for l_d, over
+models built directly for the perturbed robots: it shares none of the batched, fused or
+optimised code it checks.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from delta_ctrl import DeltaModel
+from delta_ctrl.bounds import BoundsEngine, alpha_bound, compute_bounds
+from delta_ctrl.errors import ConfigError, WorkspaceError
+from delta_ctrl.mismatch import Mismatch
+from delta_ctrl.workspace import BoxRegion, Workspace
+
+V_M = 8.0
+SAMPLES = 2**14
+
+
+def fibonacci_sphere(n: int) -> np.ndarray:
+    k = np.arange(n) + 0.5
+    z = 1 - 2 * k / n
+    phi = np.pi * (1 + 5**0.5) * k
+    s = np.sqrt(1 - z * z)
+    return np.column_stack([s * np.cos(phi), s * np.sin(phi), z])
+
+
+def cylinder_grid(n_r: int, n_th: int, n_z: int) -> np.ndarray:
+    pts = [(0.0, 0.0, z) for z in np.linspace(-0.47, -0.33, n_z)]
+    for r in np.linspace(0, 0.15, n_r)[1:]:
+        for th in np.arange(n_th) * 2 * np.pi / n_th:
+            for z in np.linspace(-0.47, -0.33, n_z):
+                pts.append((r * np.cos(th), r * np.sin(th), z))
+    return np.array(pts)
+
+
+@pytest.fixture(scope="module")
+def model() -> DeltaModel:
+    return DeltaModel()
+
+
+@pytest.fixture(scope="module")
+def grid(model: DeltaModel) -> dict[str, float]:
+    """Brute force: 6 radii x 36 azimuths x 8 heights, 500 speed directions."""
+    X = cylinder_grid(6, 36, 8)
+    dirs = fibonacci_sphere(500)
+    eye = np.eye(3)
+    lo, hi, kg, kc = np.inf, -np.inf, 0.0, 0.0
+    for x in X:
+        q = model.ik(x)
+        ev = np.linalg.eigvalsh(model.mass_matrix(q))
+        lo, hi = min(lo, ev[0]), max(hi, ev[-1])
+        kg = max(kg, np.linalg.norm(model.gravity(q)))
+        Ck = np.stack([model.coriolis_matrix(q, eye[k]) for k in range(3)])  # C is linear in qd
+        C = np.einsum("nk,kij->nij", dirs, Ck)
+        kc = max(kc, np.linalg.norm(C, ord=2, axis=(1, 2)).max())
+    return {"beta1": lo, "beta2": hi, "K_G": kg, "K_c": kc, "mu": kc * V_M}
+
+
+@pytest.fixture(scope="module")
+def engine(model: DeltaModel) -> BoundsEngine:
+    return BoundsEngine(model, Workspace(joint_speed_bound=V_M))
+
+
+@pytest.fixture(scope="module")
+def bounds(model: DeltaModel, engine: BoundsEngine):
+    return compute_bounds(model, samples=SAMPLES, engine=engine, show_progress=False)
+
+
+@pytest.mark.parametrize("name", ["beta2", "K_c", "K_G", "mu"])
+def test_maxima_against_the_grid(bounds, grid, name: str) -> None:
+    est, ref = bounds.get(name).value, grid[name]
+    assert est >= ref * (1 - 1e-9)  # at least the grid's maximum (rounding only)
+    assert est <= ref * 1.01  # and within 1 % of it
+
+
+def test_beta1_against_the_grid(bounds, grid) -> None:
+    est, ref = bounds.beta1.value, grid["beta1"]
+    assert est <= ref * (1 + 1e-9)
+    assert est >= ref * 0.99
+
+
+def test_relations(bounds) -> None:
+    assert bounds.beta1.value <= bounds.beta2.value
+    assert 0 < bounds.beta1.value
+    # mu <= K_c V_m; in exact arithmetic they are equal (C linear in qd): both to 1e-6
+    assert bounds.mu.value <= bounds.K_c.value * V_M * (1 + 1e-6)
+    assert bounds.mu.value == pytest.approx(bounds.K_c.value * V_M, rel=1e-4)
+
+
+@pytest.mark.parametrize("name", ["beta1", "beta2", "K_c", "K_G", "mu", "l_d"])
+def test_argmax_reproduces_value(bounds, engine, name: str) -> None:
+    b = bounds.get(name)
+    assert engine.value_at(name, b.argmax) == pytest.approx(b.value, rel=1e-10)
+    x = np.array(b.argmax["x"])
+    assert np.hypot(x[0], x[1]) <= 0.15 + 1e-12 and -0.47 - 1e-12 <= x[2] <= -0.33 + 1e-12
+
+
+@pytest.mark.parametrize("name", ["beta1", "beta2", "K_c", "K_G", "mu", "l_d"])
+def test_convergence_record(bounds, name: str) -> None:
+    conv = bounds.get(name).convergence
+    assert [k for k, _ in conv] == ["10000", str(SAMPLES), "refined"]
+    vals = np.array([v for _, v in conv]) * (-1 if name == "beta1" else 1)
+    assert np.all(np.diff(vals) >= 0)  # running extremes never get worse
+
+
+def _d_direct(model: DeltaModel, true: DeltaModel, mm: Mismatch, q, qd, tau, c, w) -> np.ndarray:
+    """d of eq. (3) from two separately built models: Delta X = X_true - X_nominal."""
+    wf = mm.viscous_friction * qd + c + w
+    qdd = true.forward_dynamics(q, qd, tau - wf)
+    return ((true.mass_matrix(q) - model.mass_matrix(q)) @ qdd
+            + (true.coriolis_matrix(q, qd) - model.coriolis_matrix(q, qd)) @ qd
+            + true.gravity(q) - model.gravity(q) + wf)
+
+
+def test_disturbance_matches_separately_built_models(model: DeltaModel, engine: BoundsEngine) -> None:
+    rng = np.random.default_rng(1)
+    mm = engine.mismatch
+    lo, hi = mm.parameter_box(model.params)
+    X = Workspace.default().sample(5, seed=3)
+    for x in X:
+        q = model.ik(x)
+        qd, tau, c, w = rng.normal(size=(4, 3))
+        theta = lo + (hi - lo) * rng.random(6)
+        true = DeltaModel(model.params.replace(**dict(zip(mm.parameter_names, theta))), jit=False)
+        st = {"p": x[None], "qd": qd[None], "theta": theta[None], "a": tau[None], "c": c[None], "w": w[None]}
+        got = engine.evaluate("l_d", st)[0]
+        ref = np.linalg.norm(_d_direct(model, true, mm, q, qd, tau, c, w))
+        assert got == pytest.approx(ref, rel=1e-9)
+
+
+def test_l_d_against_the_grid(model: DeltaModel) -> None:
+    """Payload and plate errors, viscous friction, torque-limited accelerations."""
+    mm = Mismatch.none().replace(payload_max=0.02, plate_mass_error=0.05, viscous_friction=0.01)
+    eng = BoundsEngine(model, Workspace(joint_speed_bound=V_M), mm)
+    est = eng.compute(["l_d"], SAMPLES, V_m=V_M, show_progress=False)["l_d"]
+    tl = model.params.torque_limit
+    taus = np.array(list(itertools.product([-tl, tl], repeat=3)))  # d is affine in tau: vertices
+    speeds = np.vstack([np.zeros((1, 3))] + [r * V_M * fibonacci_sphere(60) for r in (0.5, 1.0)])
+    trues = [DeltaModel(mm.perturbed(model.params, {"plate_mass": e}, payload=p), jit=False)
+             for e in (-0.05, 0.05) for p in (0.0, 0.02)]
+    eye = np.eye(3)
+    b = mm.viscous_friction
+    ref = 0.0
+    for x in cylinder_grid(3, 24, 3):
+        q = model.ik(x)
+        Mn, Gn = model.mass_matrix(q), model.gravity(q)
+        Cn = np.einsum("nk,kij->nij", speeds, np.stack([model.coriolis_matrix(q, e) for e in eye]))
+        for true in trues:
+            Mt, Gt = true.mass_matrix(q), true.gravity(q)
+            Ct = np.einsum("nk,kij->nij", speeds, np.stack([true.coriolis_matrix(q, e) for e in eye]))
+            wf = b * speeds
+            # real plant (1): Mt qdd = tau - Ct qd - Gt - w, for every speed and torque vertex
+            rhs = taus[None, :, :] - (np.einsum("nij,nj->ni", Ct, speeds) + Gt + wf)[:, None, :]
+            qdd = np.linalg.solve(Mt, rhs.reshape(-1, 3).T).T.reshape(rhs.shape)
+            d = (qdd @ (Mt - Mn).T + (np.einsum("nij,nj->ni", Ct - Cn, speeds) + Gt - Gn + wf)[:, None, :])
+            ref = max(ref, np.linalg.norm(d, axis=2).max())
+    assert est.value >= ref * (1 - 1e-9)
+    assert est.value <= ref * 1.01
+
+
+def test_no_mismatch_no_disturbance(model: DeltaModel) -> None:
+    eng = BoundsEngine(model, Workspace(joint_speed_bound=V_M), Mismatch.none())
+    assert eng.compute(["l_d"], 2048, V_m=V_M, show_progress=False)["l_d"].value == pytest.approx(0.0, abs=1e-12)
+
+
+def test_given_acceleration_bound(model: DeltaModel) -> None:
+    """With ||qdd|| <= A and only a payload range, d = Delta m_nt (J^T J qdd + J^T Jdot qd + g J_z^T)."""
+    mm = Mismatch.none().replace(payload_max=0.02, acceleration_bound=100.0)
+    eng = BoundsEngine(model, Workspace(joint_speed_bound=V_M), mm)
+    b = eng.compute(["l_d"], 4096, V_m=V_M, show_progress=False)["l_d"]
+    assert "qdd" in b.argmax and np.linalg.norm(b.argmax["qdd"]) == pytest.approx(100.0, rel=1e-9)
+    assert eng.value_at("l_d", b.argmax) == pytest.approx(b.value, rel=1e-10)
+
+
+def test_alpha_bound() -> None:
+    rng = np.random.default_rng(0)
+    qd, qdd = rng.normal(size=(2, 200, 3))
+    b = alpha_bound(qd, qdd, 0.5, t=np.arange(200) * 1e-3)
+    ref = np.linalg.norm(qdd + 0.5 * qd, axis=1)
+    assert b.value == pytest.approx(ref.max(), rel=1e-15)
+    assert b.argmax["index"] == int(ref.argmax()) and b.argmax["t"] == pytest.approx(ref.argmax() * 1e-3)
+    with pytest.raises(ConfigError, match="qd"):
+        alpha_bound(qd[:, :2], qdd, 0.5)
+
+
+def test_unreachable_workspace_is_an_error(model: DeltaModel) -> None:
+    ws = Workspace(BoxRegion(-0.5, 0.5, -0.5, 0.5, -0.47, -0.33))
+    with pytest.raises(WorkspaceError):
+        compute_bounds(model, ws, samples=1024, show_progress=False)
+
+
+def test_mu_and_l_d_need_V_m(model: DeltaModel) -> None:
+    b = compute_bounds(model, samples=1024, refine=False, show_progress=False)
+    assert b.mu is None and b.l_d is None and b.V_m is None

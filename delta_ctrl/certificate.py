@@ -1,0 +1,453 @@
+"""The gain certificate: the theorem's conditions (15)-(17), synthesis and envelope.
+
+The paper's theorem (section 3.2) guarantees ``qtilde, qtilde_dot -> 0`` when::
+
+    (15)  H         > alpha beta2 + K_c V_m^2 + lambda beta2 V_m + K_G + l_d
+    (16)  2 lambda K_pmin > 2 lambda mu + 2 lambda^2 mu + lambda K_dmax
+    (17)  2 K_dmin  > 2 lambda mu + 2 mu + lambda K_dmax
+
+These three lines are written here once (:func:`inequalities`); everything else
+(synthesis, envelope, tables) is computed through them. Units: every term of (15) is a
+torque [N m] (``K_c V_m^2`` bounds ``||C_n qd|| <= K_c ||qd||^2`` in (24)-(25), K_c in
+kg m^2); (16) and (17) are in N m/rad and N m s/rad times 1/s.
+
+The bounds come from :mod:`delta_ctrl.bounds`. The verdict is given as it is: if the
+paper's own gains fail an inequality, the certificate says so, with the margins
+``lhs - rhs`` and ``(lhs - rhs) / rhs``; nothing is adjusted to make it pass.
+
+Design help:
+
+- :func:`synthesize`: the smallest H, K_pmin and K_dmin (for the given lambda and K_dmax)
+  that satisfy (15)-(17) with a relative margin (default 10 %). Each right side does not
+  depend on the gain its left side holds, and each left side is proportional to it, so
+  ``gain = (1 + margin) rhs / (lhs per unit gain)``. K_pmax is raised to K_pmin when
+  needed (it does not enter (15)-(17)); K_dmin above K_dmax has no solution for that
+  K_dmax and is reported as such.
+- :func:`envelope`: the largest V_m, and the largest scaling s of the trajectory's
+  accelerations (a time scaling: ``qdd_d -> s qdd_d``, ``qd_d -> sqrt(s) qd_d``, V_m derived
+  from the trajectory scaling with ``sqrt(s)``), under which the given gains still certify.
+  mu scales exactly with V_m (C is linear in qd); l_d is recomputed at each V_m.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .bounds import Bounds, BoundsEngine, alpha_bound, compute_bounds
+from .errors import ConfigError
+from .gains import Gains
+from .mismatch import Mismatch
+from .model import DeltaModel
+from .workspace import Workspace
+
+__all__ = [
+    "Inequality",
+    "Certificate",
+    "Synthesis",
+    "Envelope",
+    "inequalities",
+    "certify",
+    "certify_trajectory",
+    "synthesize",
+    "envelope",
+    "DEFAULT_SYNTHESIS_MARGIN",
+]
+
+#: Relative margin of the synthesised gains over (15)-(17).
+DEFAULT_SYNTHESIS_MARGIN = 0.10
+
+#: Tolerance when checking that a relative margin is met (synthesised gains sit on it).
+_MARGIN_RTOL = 1e-9
+
+
+@dataclass(frozen=True)
+class Inequality:
+    """One of (15), (16), (17): left side, right side (with its terms), margins."""
+
+    id: str
+    """``"15"``, ``"16"`` or ``"17"``."""
+    lhs: float
+    """Left side."""
+    rhs: float
+    """Right side (the sum of :attr:`terms`)."""
+    terms: dict[str, float]
+    """The terms of the right side, by name."""
+    lhs_name: str = ""
+    """The left side as written."""
+    unit: str = ""
+
+    @property
+    def margin(self) -> float:
+        """``lhs - rhs``; > 0 when the inequality holds."""
+        return self.lhs - self.rhs
+
+    @property
+    def relative_margin(self) -> float:
+        """``(lhs - rhs) / rhs`` (inf when rhs = 0 < lhs)."""
+        return self.margin / self.rhs if self.rhs > 0 else (math.inf if self.margin > 0 else 0.0)
+
+    @property
+    def holds(self) -> bool:
+        """Whether ``lhs > rhs`` (strict, as in the theorem)."""
+        return self.lhs > self.rhs
+
+    def meets(self, margin: float) -> bool:
+        """Whether the relative margin is at least ``margin`` (to within 1e-9)."""
+        return self.holds and self.relative_margin >= margin - _MARGIN_RTOL
+
+    def as_dict(self) -> dict[str, Any]:
+        """``{"id", "lhs", "rhs", "margin", "relative_margin", "holds", ...}`` for JSON."""
+        return {
+            "id": self.id, "lhs": self.lhs, "rhs": self.rhs, "margin": self.margin,
+            "relative_margin": self.relative_margin, "holds": self.holds,
+            "lhs_name": self.lhs_name, "terms": dict(self.terms), "unit": self.unit,
+        }
+
+
+def inequalities(gains: Gains | Mapping[str, float], b: Mapping[str, float]) -> tuple[Inequality, Inequality, Inequality]:
+    """The theorem's conditions (15), (16), (17) for gains and bound values.
+
+    Parameters
+    ----------
+    gains : Gains or mapping
+        Needs ``h``, ``kp_min``, ``kd_min``, ``kd_max``, ``lam``.
+    b : mapping
+        Bound values ``beta2``, ``K_c``, ``K_G``, ``mu``, ``V_m``, ``alpha``, ``l_d``.
+
+    Returns
+    -------
+    tuple of Inequality
+        (15), (16), (17).
+    """
+    g = gains.as_dict() if isinstance(gains, Gains) else gains
+    lam, kd_max = g["lam"], g["kd_max"]
+    missing = [k for k in ("beta2", "K_c", "K_G", "mu", "V_m", "alpha", "l_d") if k not in b]
+    if missing:
+        raise ConfigError(f"the certificate needs the bound {missing[0]!r}")
+    beta2, mu, V = b["beta2"], b["mu"], b["V_m"]
+    i15 = Inequality("15", g["h"], 0.0, {
+        "alpha*beta2": b["alpha"] * beta2,
+        "K_c*V_m^2": b["K_c"] * V**2,
+        "lambda*beta2*V_m": lam * beta2 * V,
+        "K_G": b["K_G"],
+        "l_d": b["l_d"],
+    }, "H", "N m")
+    i16 = Inequality("16", 2.0 * lam * g["kp_min"], 0.0, {
+        "2*lambda*mu": 2.0 * lam * mu,
+        "2*lambda^2*mu": 2.0 * lam**2 * mu,
+        "lambda*K_dmax": lam * kd_max,
+    }, "2*lambda*K_pmin", "N m/(rad s)")
+    i17 = Inequality("17", 2.0 * g["kd_min"], 0.0, {
+        "2*lambda*mu": 2.0 * lam * mu,
+        "2*mu": 2.0 * mu,
+        "lambda*K_dmax": lam * kd_max,
+    }, "2*K_dmin", "N m s/rad")
+    return tuple(dataclasses.replace(i, rhs=float(sum(i.terms.values()))) for i in (i15, i16, i17))  # type: ignore[return-value]
+
+
+#: Which gain each inequality's left side holds.
+_GAIN_OF = {"15": "h", "16": "kp_min", "17": "kd_min"}
+
+
+@dataclass(frozen=True)
+class Synthesis:
+    """The smallest H, K_pmin, K_dmin meeting (15)-(17) with a relative margin."""
+
+    margin: float
+    """The relative margin asked for."""
+    values: dict[str, float]
+    """``{"h", "kp_min", "kd_min"}``: the synthesised values."""
+    gains: Gains | None
+    """The gains with those values (None when no valid gains exist, see :attr:`status`)."""
+    status: str
+    """``"ok"``, or ``"kd_min_above_kd_max"`` (no K_dmin <= K_dmax meets (17))."""
+    notes: tuple[str, ...] = ()
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain dict for JSON."""
+        return {"margin": self.margin, "values": dict(self.values), "status": self.status,
+                "gains": self.gains.as_dict() if self.gains else None, "notes": list(self.notes)}
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """How far V_m and the trajectory's accelerations may grow with the gains still certifying."""
+
+    V_m_max: float | None
+    """Largest V_m [rad/s] (alpha kept); 0 when no V_m certifies, None if not computed."""
+    V_m_limit: str
+    """The inequality that limits it."""
+    accel_scale_max: float | None
+    """Largest scaling s of the accelerations (speeds scale with sqrt(s)); 0 when none."""
+    accel_scale_limit: str
+    """The inequality (or ``"A1"``, a given V_m) that limits it."""
+    rtol: float = 1e-3
+    """Relative tolerance of the bisections."""
+    notes: tuple[str, ...] = ()
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain dict for JSON."""
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """The verdict on a set of gains: (15)-(17) with their margins, and the bounds used."""
+
+    gains: Gains
+    bounds: Bounds
+    inequalities: tuple[Inequality, Inequality, Inequality]
+    case: int | None = None
+    synthesis: Synthesis | None = None
+    envelope: Envelope | None = None
+    trajectory: dict[str, Any] = field(default_factory=dict)
+    """What the trajectory was (case, law, duration, peak speeds)."""
+
+    @property
+    def certified(self) -> bool:
+        """True when (15), (16) and (17) all hold."""
+        return all(i.holds for i in self.inequalities)
+
+    @property
+    def failed(self) -> list[str]:
+        """The ids of the inequalities that do not hold."""
+        return [i.id for i in self.inequalities if not i.holds]
+
+    def verdict(self) -> str:
+        """One plain sentence."""
+        if self.certified:
+            worst = min(self.inequalities, key=lambda i: i.relative_margin)
+            return (f"CERTIFIED: (15), (16) and (17) hold; the smallest relative margin is "
+                    f"{100 * worst.relative_margin:.1f} % in ({worst.id}).")
+        parts = [f"({i.id}) fails by {-i.margin:.4g} {i.unit} ({100 * i.relative_margin:.1f} %)"
+                 for i in self.inequalities if not i.holds]
+        return "NOT CERTIFIED: " + "; ".join(parts) + "."
+
+    def as_dict(self) -> dict[str, Any]:
+        """The JSON object of ``delta-ctrl certify --json``."""
+        return {
+            "certified": self.certified,
+            "verdict": self.verdict(),
+            "case": self.case,
+            "inequalities": [i.as_dict() for i in self.inequalities],
+            "bounds": self.bounds.as_dict(),
+            "gains": self.gains.as_dict(),
+            "workspace": self.bounds.workspace.as_dict(),
+            "mismatch": self.bounds.mismatch.as_dict() if self.bounds.mismatch else None,
+            "trajectory": self.trajectory,
+            "samples": self.bounds.samples,
+            "synthesis": self.synthesis.as_dict() if self.synthesis else None,
+            "envelope": self.envelope.as_dict() if self.envelope else None,
+        }
+
+
+def certify(gains: Gains, bounds: Bounds, *, case: int | None = None,
+            trajectory: Mapping[str, Any] | None = None) -> Certificate:
+    """Evaluate (15)-(17) for ``gains`` with computed ``bounds``.
+
+    Raises
+    ------
+    ConfigError
+        If a bound the certificate needs is missing, or alpha was computed for another lambda.
+    """
+    if bounds.lam is not None and not math.isclose(bounds.lam, gains.lam, rel_tol=1e-12):
+        raise ConfigError(f"alpha was computed for lambda = {bounds.lam!r}, the gains have {gains.lam!r}")
+    vals = bounds.values()
+    return Certificate(gains, bounds, inequalities(gains, vals), case=case,
+                       trajectory=dict(trajectory or {}))
+
+
+def synthesize(gains: Gains, bound_values: Mapping[str, float],
+               margin: float = DEFAULT_SYNTHESIS_MARGIN) -> Synthesis:
+    """The smallest H, K_pmin and K_dmin satisfying (15)-(17) with ``margin``.
+
+    Parameters
+    ----------
+    gains : Gains
+        Gives lambda and K_dmax (kept) and the other gains (kept, but K_pmax raised to
+        K_pmin if needed).
+    bound_values : mapping
+        The bound values (:meth:`Bounds.values`).
+    margin : float
+        Relative margin ``(lhs - rhs) / rhs`` to meet (>= 0); default 0.10.
+
+    Returns
+    -------
+    Synthesis
+    """
+    if not (math.isfinite(margin) and margin >= 0):
+        raise ConfigError(f"the synthesis margin must be >= 0, got {margin!r}")
+    g = gains.as_dict()
+    rhs = {i.id: i.rhs for i in inequalities(g, bound_values)}
+    unit = {i.id: i.lhs for i in inequalities({**g, "h": 1.0, "kp_min": 1.0, "kd_min": 1.0}, bound_values)}
+    values = {_GAIN_OF[k]: (1.0 + margin) * rhs[k] / unit[k] for k in ("15", "16", "17")}
+    notes = []
+    if values["kd_min"] > gains.kd_max:
+        notes.append(f"(17) needs K_dmin = {values['kd_min']:.6g} > K_dmax = {gains.kd_max:.6g}: "
+                     "no K_dmin meets it with this K_dmax and lambda")
+        return Synthesis(margin, values, None, "kd_min_above_kd_max", tuple(notes))
+    changes = dict(values)
+    if values["kp_min"] > gains.kp_max:
+        notes.append(f"K_pmax raised from {gains.kp_max:.6g} to K_pmin = {values['kp_min']:.6g}")
+        changes["kp_max"] = values["kp_min"]
+    return Synthesis(margin, values, gains.replace(**changes), "ok", tuple(notes))
+
+
+def _largest(ok: Callable[[float], bool], rtol: float, lo: float = 0.0, start: float = 1.0,
+             cap: float = 1e6) -> float:
+    """Largest x > lo with ok(x), assuming {x: ok(x)} is an interval starting at lo; 0 if none."""
+    tiny = start * 1e-6
+    if not ok(tiny):
+        return 0.0
+    a, b = tiny, start
+    while ok(b):
+        a, b = b, 2.0 * b
+        if b > cap:
+            return math.inf
+    while b - a > rtol * a:
+        m = 0.5 * (a + b)
+        a, b = (m, b) if ok(m) else (a, m)
+    return a
+
+
+def envelope(gains: Gains, bounds: Bounds, engine: BoundsEngine, *, qd_d: ArrayLike, qdd_d: ArrayLike,
+             rtol: float = 1e-3, samples: int = 2**13) -> Envelope:
+    """The largest V_m and acceleration scaling under which ``gains`` still certify.
+
+    Parameters
+    ----------
+    gains : Gains
+    bounds : Bounds
+        The bounds at the nominal trajectory (mu, V_m, alpha, l_d needed).
+    engine : BoundsEngine
+        The engine that computed them (its caches make each l_d(V_m) cheap).
+    qd_d, qdd_d : array_like, shape (N, 3)
+        The trajectory's desired joint speeds and accelerations.
+    rtol : float
+        Relative tolerance of the bisections.
+    samples : int
+        Sobol samples of each l_d(V_m) evaluation (then refined).
+
+    Notes
+    -----
+    The certified sets are taken to be intervals from 0 (every right side grows with V_m;
+    alpha with s along the paper's profiles); the bisection brackets the boundary.
+    """
+    base = bounds.values()
+    V0, mu0 = base["V_m"], base["mu"]
+    qd = np.asarray(qd_d, dtype=float)
+    qdd = np.asarray(qdd_d, dtype=float)
+    cache: dict[float, float] = {}
+
+    def l_d(V: float) -> float:
+        if V not in cache:
+            cache[V] = engine.compute(["l_d"], samples, V_m=V, show_progress=False, starts=1,
+                                      extra_starts={"l_d": [bounds.l_d.argmax]})["l_d"].value
+        return cache[V]
+
+    def first_failure(vals: dict[str, float], need_l_d: Callable[[], float]) -> str | None:
+        fast = inequalities(gains, {**vals, "l_d": 0.0})
+        for i in fast[1:]:
+            if not i.holds:
+                return i.id
+        if not fast[0].holds:
+            return "15"
+        full = inequalities(gains, {**vals, "l_d": need_l_d()})
+        return None if full[0].holds else "15"
+
+    def at_V(V: float, alpha: float) -> dict[str, float]:
+        return {**base, "V_m": V, "mu": mu0 * V / V0, "alpha": alpha}
+
+    limit_V = {"id": ""}
+
+    def ok_V(V: float) -> bool:
+        f = first_failure(at_V(V, base["alpha"]), lambda: l_d(V))
+        if f:
+            limit_V["id"] = f
+        return f is None
+
+    V_max = _largest(ok_V, rtol, start=V0)
+    derived = bounds.V_m is not None and bounds.V_m.argmax.get("source") == "trajectory"
+    peak = float(np.max(np.linalg.norm(qd, axis=1)))
+    limit_s = {"id": ""}
+
+    def ok_s(s: float) -> bool:
+        alpha = alpha_bound(math.sqrt(s) * qd, s * qdd, gains.lam).value
+        V = V0 * math.sqrt(s) if derived else V0
+        if not derived and math.sqrt(s) * peak > V0:
+            limit_s["id"] = "A1"
+            return False
+        f = first_failure(at_V(V, alpha), lambda: l_d(V))
+        if f:
+            limit_s["id"] = f
+        return f is None
+
+    s_max = _largest(ok_s, rtol, start=1.0)
+    notes = ["mu scales with V_m exactly (C is linear in qd); l_d is recomputed at each V_m "
+             f"({samples} samples, refined from the best and from the nominal optimum)"]
+    if not derived:
+        notes.append("V_m is given: it stays fixed under the acceleration scaling, which is then "
+                     "also limited by the trajectory's peak speed reaching V_m (A1)")
+    return Envelope(V_max, limit_V["id"] or "none", s_max, limit_s["id"] or "none", rtol, tuple(notes))
+
+
+def certify_trajectory(
+    model: DeltaModel,
+    gains: Gains,
+    *,
+    qd_d: ArrayLike,
+    qdd_d: ArrayLike,
+    t: ArrayLike | None = None,
+    workspace: Workspace | None = None,
+    mismatch: Mismatch | None = None,
+    samples: int = 10**6,
+    case: int | None = None,
+    trajectory_info: Mapping[str, Any] | None = None,
+    synthesize_margin: float | None = None,
+    with_envelope: bool = False,
+    show_progress: bool | None = None,
+    seed: int = 0,
+) -> Certificate:
+    """Compute the bounds for a trajectory and certify ``gains``; optionally synthesise and envelope.
+
+    Parameters
+    ----------
+    model : DeltaModel
+    gains : Gains
+    qd_d, qdd_d : array_like, shape (N, 3)
+        Desired joint speeds and accelerations along the trajectory (alpha, and V_m when
+        the workspace does not give it).
+    t : array_like, optional
+        Sample times [s].
+    workspace, mismatch : optional
+        Defaults: the cylinder of DESIGN.md §5 and :meth:`Mismatch.default`.
+    samples : int
+        Sobol samples of each bound.
+    case : int, optional
+        The case number, reported.
+    trajectory_info : mapping, optional
+        Facts about the trajectory, reported.
+    synthesize_margin : float, optional
+        Also synthesise H, K_pmin, K_dmin with this relative margin.
+    with_envelope : bool
+        Also compute the envelope (a few seconds more).
+    show_progress : bool, optional
+        Progress on stderr (default: when it is a terminal).
+    seed : int
+        Sobol scrambling seed.
+    """
+    engine = BoundsEngine(model, workspace, mismatch)
+    bounds = compute_bounds(model, qd_d=qd_d, qdd_d=qdd_d, t=t, lam=gains.lam, samples=samples,
+                            engine=engine, show_progress=show_progress, seed=seed)
+    cert = certify(gains, bounds, case=case, trajectory=trajectory_info)
+    syn = synthesize(gains, bounds.values(), synthesize_margin) if synthesize_margin is not None else None
+    env = envelope(gains, bounds, engine, qd_d=qd_d, qdd_d=qdd_d) if with_envelope else None
+    return dataclasses.replace(cert, synthesis=syn, envelope=env)
+

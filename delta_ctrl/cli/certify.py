@@ -1,0 +1,126 @@
+"""``delta-ctrl certify``: the theorem's conditions (15)-(17) for a gains file, with margins.
+
+The bounds are computed over the workspace for the trajectory of case 1 or 2
+(DESIGN.md §5; default case 1): alpha of Assumption 3 and, unless given, V_m come from it.
+Exit status 0 when (15), (16) and (17) all hold, 1 when one fails, 2 on bad input.
+``--synthesize`` adds the smallest H, K_pmin, K_dmin meeting them with ``--margin``
+(default 10 %) and the envelope (largest V_m and acceleration scaling that still certify).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from ..certificate import DEFAULT_SYNTHESIS_MARGIN, Certificate, certify_trajectory
+from ..errors import ConfigError
+from ..gains import PAPER_GAINS_FILE, load_gains
+from ..model import DeltaModel
+from .bounds import add_bounds_options, bounds_table, load_mismatch_option, load_workspace_option
+from .common import add_json_option, add_robot_option, format_table, load_robot, print_json
+
+__all__ = ["register", "run", "certificate_report"]
+
+#: Default Sobol samples of ``certify`` (the record to 10^6 is ``--samples 1e6``).
+DEFAULT_SAMPLES = 10**5
+
+
+def _margin(text: str) -> float:
+    try:
+        v = float(text.rstrip("%")) / (100.0 if text.endswith("%") else 1.0)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not 0 <= v < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
+    return v
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``certify`` subcommand."""
+    p = sub.add_parser("certify", help="verdict on a gains file: inequalities (15)-(17) with their margins")
+    add_robot_option(p)
+    p.add_argument("--gains", metavar="FILE", type=Path, default=None,
+                   help=f"gains (TOML, [gains] table); default {PAPER_GAINS_FILE.name} (the paper's)")
+    p.add_argument("--case", type=int, choices=(1, 2), default=1,
+                   help="trajectory of DESIGN.md §5 for alpha and V_m (default 1)")
+    add_bounds_options(p, default_samples=DEFAULT_SAMPLES)
+    p.add_argument("--synthesize", action="store_true",
+                   help="also the smallest H, K_pmin, K_dmin with --margin, and the envelope")
+    p.add_argument("--margin", type=_margin, default=DEFAULT_SYNTHESIS_MARGIN, metavar="M",
+                   help="relative margin of --synthesize, e.g. 0.1 or 10%% (default 10%%)")
+    add_json_option(p)
+    p.set_defaults(run=run)
+
+
+def certificate_report(cert: Certificate) -> str:
+    """The certificate as text for people: bounds, inequalities, terms, verdict, design help."""
+    out = [bounds_table(cert.bounds), ""]
+    rows = [[f"({i.id})", i.lhs_name, i.lhs, i.rhs, i.margin, f"{100 * i.relative_margin:.1f} %", i.holds]
+            for i in cert.inequalities]
+    out.append(format_table(["ineq.", "left side", "lhs", "rhs", "margin", "rel. margin", "holds"], rows,
+                            title="Theorem conditions (15)-(17)"))
+    for i in cert.inequalities:
+        out.append(f"  rhs ({i.id}) = " + " + ".join(f"{k} {v:.4g}" for k, v in i.terms.items())
+                   + f"  [{i.unit}]")
+    out.append("")
+    out.append(cert.verdict())
+    syn = cert.synthesis
+    if syn is not None:
+        out.append("")
+        rows = [[k, getattr(cert.gains, k), v] for k, v in syn.values.items()]
+        out.append(format_table(["gain", "given", "synthesised"], rows,
+                                title=f"Synthesis: smallest gains with a {100 * syn.margin:g} % margin "
+                                      f"(lambda = {cert.gains.lam:g}, K_dmax = {cert.gains.kd_max:g} kept) "
+                                      f"- status {syn.status}"))
+        out.extend("  " + n for n in syn.notes)
+    env = cert.envelope
+    if env is not None:
+        out.append("")
+        out.append("Envelope of the given gains:")
+        out.append(f"  largest V_m: {env.V_m_max:.4g} rad/s (limited by {env.V_m_limit}; "
+                   f"now {cert.bounds.V_m.value:.4g} rad/s)")
+        out.append(f"  largest acceleration scaling: {env.accel_scale_max:.4g} x the trajectory's "
+                   f"(speeds x sqrt; limited by {env.accel_scale_limit})")
+        out.extend("  " + n for n in env.notes)
+    return "\n".join(out)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Certify; exit status 0 certified, 1 not certified."""
+    params, src = load_robot(args.robot)
+    gains_src = args.gains if args.gains is not None else PAPER_GAINS_FILE
+    gains = load_gains(gains_src)
+    ws = load_workspace_option(args)
+    mismatch, msrc = load_mismatch_option(args)
+    model = DeltaModel(params)
+    try:
+        from ..trajectory import case_trajectory
+    except ImportError:  # pragma: no cover - the trajectory module is part of the package
+        raise ConfigError("the trajectory module is not available: cannot build the case trajectory") from None
+    traj = case_trajectory(args.case, model=model)
+    info = {
+        "case": args.case, "law": traj.law, "duration": float(traj.duration), "dt": float(traj.dt),
+        "samples": int(len(traj.t)),
+        "peak_joint_speed": float(np.max(np.linalg.norm(traj.qd, axis=1))),
+        "peak_joint_accel": float(np.max(np.linalg.norm(traj.qdd, axis=1))),
+        "peak_cartesian_speed": float(np.max(np.linalg.norm(traj.xd, axis=1))),
+        "peak_cartesian_accel": float(np.max(np.linalg.norm(traj.xdd, axis=1))),
+    }
+    cert = certify_trajectory(
+        model, gains, qd_d=traj.qd, qdd_d=traj.qdd, t=traj.t, workspace=ws, mismatch=mismatch,
+        samples=args.samples, case=args.case, trajectory_info=info,
+        synthesize_margin=args.margin if args.synthesize else None, with_envelope=args.synthesize,
+    )
+    if args.json:
+        print_json({"robot_file": str(src), "gains_file": str(gains_src), "mismatch_file": str(msrc),
+                    **cert.as_dict()})
+    else:
+        print(f"robot: {src}\ngains: {gains_src}\nworkspace: {ws.describe()}\nmismatch: {msrc}")
+        print(f"trajectory: case {args.case}, law {info['law']}, {info['duration']:.4g} s; peak "
+              f"|xd| {info['peak_cartesian_speed']:.4g} m/s, |xdd| {info['peak_cartesian_accel']:.4g} m/s^2, "
+              f"|qd_d| {info['peak_joint_speed']:.4g} rad/s, |qdd_d| {info['peak_joint_accel']:.4g} rad/s^2\n")
+        print(certificate_report(cert))
+        print(f"\n{args.samples} samples per bound, bounds in {cert.bounds.seconds:.2f} s")
+    return 0 if cert.certified else 1

@@ -48,9 +48,16 @@ def atomic_write(path: str | Path, writer: Callable[[IO[Any]], Any], *, binary: 
     try:
         with os.fdopen(fd, "wb" if binary else "w") as fh:
             writer(fh)
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp creates 0600; give the usual mode
         os.replace(tmp, target)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
     return target
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask

@@ -8,6 +8,12 @@ Figures
 -------
 - :func:`plot_trajectories`: for each time law, the path speed, the acceleration
   (tangential and norm), the joint speeds and the torques against their limits.
+- :func:`plot_tracking_errors`: x, y and z tracking errors of several controllers
+  (the paper's Figs. 3-5 and 9-11).
+- :func:`plot_torques`: the joint torques of several controllers (Figs. 6-8, 12-14).
+- :func:`plot_simulation`: both of the above in one figure (``SimResult.plot``).
+- :func:`plot_paths_3d`: desired and actual plate paths in 3D (Fig. 2).
+- :func:`plot_gain_curves`: the nonlinear gains K_p(q~) of (13) and K_d(q~dot) of (14).
 """
 
 from __future__ import annotations
@@ -25,7 +31,21 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from .fileio import atomic_write  # noqa: E402
 
-__all__ = ["STYLE", "LAW_COLORS", "style", "new_figure", "limit_line", "save_figure", "plot_trajectories"]
+__all__ = [
+    "STYLE",
+    "LAW_COLORS",
+    "CONTROLLER_COLORS",
+    "style",
+    "new_figure",
+    "limit_line",
+    "save_figure",
+    "plot_trajectories",
+    "plot_tracking_errors",
+    "plot_torques",
+    "plot_simulation",
+    "plot_paths_3d",
+    "plot_gain_curves",
+]
 
 #: The rcParams every figure of the package uses.
 STYLE: dict[str, Any] = {
@@ -45,6 +65,8 @@ STYLE: dict[str, Any] = {
 #: One colour per time law, and per joint.
 LAW_COLORS: dict[str, str] = {"paper": "#1f77b4", "optimal": "#d62728", "optimal-jerk": "#2ca02c"}
 JOINT_STYLES: tuple[str, str, str] = ("-", "--", ":")
+#: One colour per controller of the comparison.
+CONTROLLER_COLORS: dict[str, str] = {"npd": "#ff7f0e", "pd-smc": "#9467bd", "npd-smc": "#1f77b4"}
 
 
 def style() -> Any:
@@ -127,4 +149,110 @@ def plot_trajectories(trajectories: Sequence[Any], *, title: str | None = None) 
             ax.legend(loc="upper right", ncol=3)
         fig.suptitle(title or f"{ref.case or ref.path_name}: time laws, acceleration limit '{ref.accel_limit}' "
                      f"(v_max {L.v_max:g} m/s not shown unless approached)")
+    return fig
+
+
+def _label(res: Any) -> str:
+    return f"{res.controller.title} ({res.controller.switch})" if res.controller.law != "npd" else res.controller.title
+
+
+def _plot_series(results: Sequence[Any], axes: Any, values: Any, ylabel: str) -> None:
+    with style():
+        for res in results:
+            data = values(res)
+            for i, ax in enumerate(axes):
+                ax.plot(res.t, data[:, i], color=CONTROLLER_COLORS.get(res.controller.law, "k"), lw=0.9,
+                        label=_label(res))
+                ax.set_ylabel(ylabel.format(i=i + 1, axis="xyz"[i]))
+        axes[0].legend(loc="upper right", ncol=3)
+        axes[-1].set_xlabel("time [s]")
+
+
+def plot_tracking_errors(results: Sequence[Any], *, title: str | None = None) -> Any:
+    """The x, y and z tracking errors x_d - x [mm] of several runs (the paper's Figs. 3-5, 9-11).
+
+    Parameters
+    ----------
+    results : sequence of SimResult
+        Typically NPD, PD-SMC and NPD-SMC on one case, overlaid.
+    title : str, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, axes = new_figure(3, 1)
+    _plot_series(results, axes[:, 0], lambda r: 1e3 * r.errors, "{axis} error [mm]")
+    with style():
+        fig.suptitle(title or "Tracking errors")
+    return fig
+
+
+def plot_torques(results: Sequence[Any], *, title: str | None = None, limit: float | None = None) -> Any:
+    """The torques of joints 1-3 [N m] of several runs (the paper's Figs. 6-8, 12-14)."""
+    fig, axes = new_figure(3, 1)
+    _plot_series(results, axes[:, 0], lambda r: r.tau, "joint {i} torque [N m]")
+    with style():
+        if limit is not None:
+            for ax in axes[:, 0]:
+                limit_line(ax, limit, symmetric=True, label=None)
+        fig.suptitle(title or "Joint torques")
+    return fig
+
+
+def plot_simulation(results: Sequence[Any], *, title: str | None = None) -> Any:
+    """Tracking errors (x, y, z) and joint torques of one or more runs in one figure."""
+    fig, axes = new_figure(6, 1, row_height=1.5)
+    _plot_series(results, axes[:3, 0], lambda r: 1e3 * r.errors, "{axis} error [mm]")
+    _plot_series(results, axes[3:, 0], lambda r: r.tau, "τ{i} [N m]")
+    with style():
+        fig.suptitle(title or "Closed-loop run")
+    return fig
+
+
+def plot_paths_3d(results: Sequence[Any], *, title: str | None = None) -> Any:
+    """Desired and actual plate paths in 3D [mm] (the paper's Fig. 2)."""
+    with style():
+        fig = plt.figure(figsize=(6.0, 4.8), constrained_layout=True)
+        ax = fig.add_subplot(projection="3d")
+        ref = results[0]
+        ax.plot(*(1e3 * ref.x_d.T), color="k", lw=2.0, label="desired")
+        for res in results:
+            ax.plot(*(1e3 * res.x.T), color=CONTROLLER_COLORS.get(res.controller.law, "C0"), lw=0.9,
+                    label=_label(res))
+        ax.set_xlabel("x [mm]")
+        ax.set_ylabel("y [mm]")
+        ax.set_zlabel("z [mm]")
+        ax.legend(loc="upper left")
+        fig.suptitle(title or "Plate path: desired and actual")
+    return fig
+
+
+def plot_gain_curves(gains: Any, *, e_max: float = 2.0, ed_max: float = 4.0) -> Any:
+    """The nonlinear gains K_p(q~) of eq. (13) and K_d(q~dot) of eq. (14) over the error.
+
+    The curves are evaluated by the same CasADi expressions the controllers use.
+    """
+    import numpy as np  # noqa: PLC0415
+
+    from .controllers import evaluate  # noqa: PLC0415
+
+    fig, axes = new_figure(1, 2, width=7.0, row_height=2.6, sharex=False)
+    e = np.linspace(-e_max, e_max, 801)
+    ed = np.linspace(-ed_max, ed_max, 801)
+    with style():
+        for ax, x, what, name, lo, hi, base, thr in (
+            (axes[0, 0], e, "kp", "K_p(q̃) [N m/rad]", gains.kp_min, gains.kp_max, gains.kp0, gains.delta1),
+            (axes[0, 1], ed, "kd", "K_d(q̃̇) [N m s/rad]", gains.kd_min, gains.kd_max, gains.kd0, gains.delta2),
+        ):
+            ax.plot(x, evaluate(what, gains, x), color="C0", label="eq. (13)" if what == "kp" else "eq. (14)")
+            ax.axhline(base, color="C2", lw=0.8, ls="--", label="fixed gain (PD-SMC)")
+            limit_line(ax, lo, label="clip")
+            limit_line(ax, hi, label=None)
+            ax.axvspan(-thr, thr, color="0.9", label="|error| <= threshold")
+            ax.set_ylabel(name)
+            ax.legend(loc="upper right")
+        axes[0, 0].set_xlabel("q̃ [rad]")
+        axes[0, 1].set_xlabel("q̃̇ [rad/s]")
+        fig.suptitle("Nonlinear gains (13)-(14): they grow as the error shrinks when alpha < 1")
     return fig

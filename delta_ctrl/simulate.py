@@ -123,6 +123,24 @@ class Reference:
         return cls(np.asarray(traj.t, float), np.asarray(traj.q, float),
                    np.asarray(traj.qd, float), np.asarray(traj.x, float))
 
+    def with_lead_in(self, duration: float) -> "Reference":
+        """This reference preceded by ``duration`` [s] of holding its first sample.
+
+        The lead-in samples get negative times, so the original motion still starts at
+        its own t[0]; see :meth:`SimResult.after` to keep only the motion.
+        """
+        n0 = int(round(duration / self.dt))
+        if duration < 0:
+            raise ConfigError(f"lead-in must be >= 0 s, got {duration!r}")
+        if n0 == 0:
+            return self
+        t0 = self.t[0] - self.dt * np.arange(n0, 0, -1)
+        hold = np.ones((n0, 1))
+        return Reference(
+            np.concatenate([t0, self.t]), np.vstack([hold * self.q[0], self.q]),
+            np.vstack([np.zeros((n0, 3)), self.qd]), np.vstack([hold * self.x[0], self.x]),
+        )
+
     @classmethod
     def hold(cls, model: DeltaModel, x: ArrayLike, duration: float, dt: float = DEFAULT_DT) -> "Reference":
         """Hold the plate at ``x`` [m] for ``duration`` [s] (a set-point)."""
@@ -170,6 +188,13 @@ class SimResult:
     def joint_errors(self) -> NDArray[np.float64]:
         """(N, 3) joint errors q~ = q_d - q [rad]."""
         return self.q_d - self.q
+
+    def after(self, t0: float) -> "SimResult":
+        """The part of the run from time ``t0`` on (e.g. the motion after a lead-in)."""
+        k = int(np.searchsorted(self.t, t0 - 1e-9 * max(1.0, abs(t0))))
+        cut = {name: getattr(self, name)[k:] for name in ("t", "q", "qd", "tau", "x", "x_d", "q_d")}
+        return SimResult(**cut, controller=self.controller, plant=self.plant, gains=self.gains,
+                         info={**self.info, "from": float(t0)})
 
     def metrics(self) -> Metrics:
         """RMSE (34)-(35), maximum error, RMS torque and chattering index of the run."""
@@ -529,6 +554,7 @@ def substep_study(
     substeps: Sequence[int] = (1, 2, 4, 8),
     *,
     dt: float = DEFAULT_DT,
+    jit: bool | None = None,
 ) -> list[dict[str, Any]]:
     """How the RMSE of each controller changes as the RK4 sub-step is halved.
 
@@ -542,7 +568,7 @@ def substep_study(
     rows: list[dict[str, Any]] = []
     previous: list[float] | None = None
     for n in substeps:
-        sim = Simulator(model, plant, dt=dt, substeps=n)
+        sim = Simulator(model, plant, dt=dt, substeps=n, jit=jit)
         res = sim.run_many(reference, [gains], list(specs))
         rmse = [r.metrics().rmse for r in res]
         change = None if previous is None else max(abs(a - b) / b for a, b in zip(rmse, previous))

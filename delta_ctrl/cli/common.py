@@ -12,9 +12,19 @@ from typing import Any
 
 import numpy as np
 
+from ..gains import PAPER_GAINS_FILE, Gains, load_gains
 from ..params import PAPER_ROBOT_FILE, DeltaParams, load_params
 
-__all__ = ["add_robot_option", "add_json_option", "load_robot", "print_json", "format_table", "to_jsonable"]
+__all__ = [
+    "add_robot_option",
+    "add_gains_option",
+    "add_json_option",
+    "load_robot",
+    "load_gains_option",
+    "print_json",
+    "format_table",
+    "to_jsonable",
+]
 
 
 def add_robot_option(parser: argparse.ArgumentParser) -> None:
@@ -23,6 +33,20 @@ def add_robot_option(parser: argparse.ArgumentParser) -> None:
         "--robot", metavar="FILE", type=Path, default=None,
         help=f"robot parameters (TOML, [robot] table); default {PAPER_ROBOT_FILE.name}",
     )
+
+
+def add_gains_option(parser: argparse.ArgumentParser) -> None:
+    """``--gains FILE``: the gains TOML file (default: the paper's gains)."""
+    parser.add_argument(
+        "--gains", metavar="FILE", type=Path, default=None,
+        help=f"gains (TOML, [gains] table); default {PAPER_GAINS_FILE.name} (the paper's)",
+    )
+
+
+def load_gains_option(path: Path | None) -> tuple[Gains, Path]:
+    """The gains of ``--gains`` (or the paper's), and the file they came from."""
+    src = path if path is not None else PAPER_GAINS_FILE
+    return load_gains(src), src
 
 
 def add_json_option(parser: argparse.ArgumentParser) -> None:

@@ -1,0 +1,59 @@
+"""``delta-ctrl compare``: NPD, PD-SMC and NPD-SMC on one case, beside the paper's Tables 2-3."""
+
+from __future__ import annotations
+
+import argparse
+
+from ..compare import DEFAULT_ENSEMBLE, compare
+from ..controllers import DEFAULT_BOUNDARY_LAYER, SWITCHES
+from ..errors import ConfigError
+from ..model import DeltaModel
+from ..plant import PLANT_PRESETS
+from .common import (
+    add_gains_option,
+    add_json_option,
+    add_robot_option,
+    load_gains_option,
+    load_robot,
+    print_json,
+)
+
+__all__ = ["register", "run"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``compare`` subcommand."""
+    p = sub.add_parser("compare", help="the three controllers on one case, beside the paper's Tables 2-3")
+    p.add_argument("--case", type=int, choices=(1, 2), required=True, help="the paper's case")
+    p.add_argument("--plant", default="lab", metavar="NAME|FILE",
+                   help=f"plant preset ({', '.join(PLANT_PRESETS)}) or a plant TOML file; default lab")
+    p.add_argument("--law", choices=("paper", "optimal"), default="paper", help="time law of the reference")
+    p.add_argument("--switch", choices=SWITCHES, default="sign", help="switching function of the SMC laws")
+    p.add_argument("--phi", type=float, default=DEFAULT_BOUNDARY_LAYER,
+                   help=f"boundary layer of sat/tanh [rad/s] (default {DEFAULT_BOUNDARY_LAYER:g})")
+    p.add_argument("--ensemble", type=int, default=DEFAULT_ENSEMBLE,
+                   help=f"encoder-offset realisations per controller (default {DEFAULT_ENSEMBLE})")
+    p.add_argument("--lead-in", type=float, default=None, metavar="SECONDS",
+                   help="hold of the start point before the motion [s] (default 4/lambda, in [1, 20] s)")
+    add_gains_option(p)
+    add_robot_option(p)
+    add_json_option(p)
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the comparison and print it; exit status 0."""
+    if args.ensemble < 1:
+        raise ConfigError(f"--ensemble must be >= 1, got {args.ensemble}")
+    params, robot_src = load_robot(args.robot)
+    gains, gains_src = load_gains_option(args.gains)
+    result = compare(
+        args.case, plant=args.plant, time_law=args.law, gains=gains, switch=args.switch,
+        boundary_layer=args.phi, model=DeltaModel(params), ensemble=args.ensemble, lead_in=args.lead_in,
+    )
+    if args.json:
+        print_json({"robot_file": str(robot_src), "gains_file": str(gains_src), **result.as_dict()})
+        return 0
+    print(f"robot: {robot_src}\ngains: {gains_src}\nplant: {result.plant.name}: {result.plant.description}\n")
+    print(result.table())
+    return 0

@@ -1,0 +1,79 @@
+"""The comparison of Tables 2-3: the paper's printed values, the choice of sub-steps on
+the paper's cases, and ``delta-ctrl compare``."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from delta_ctrl import DeltaModel
+from delta_ctrl.cli import main
+from delta_ctrl.compare import PAPER_QUOTED_IMPROVEMENT, PAPER_TABLES, compare, improvement
+from delta_ctrl.controllers import LAWS, ControllerSpec
+from delta_ctrl.gains import Gains
+from delta_ctrl.plant import load_plant
+from delta_ctrl.simulate import DEFAULT_SUBSTEPS, substep_study
+from delta_ctrl.trajectory import case_trajectory
+
+
+@pytest.mark.parametrize("case", [1, 2])
+def test_paper_tables_are_consistent_with_eq_34_and_the_quoted_improvements(case: int) -> None:
+    for law, (x, y, z, total) in PAPER_TABLES[case].items():
+        from_axes = (x * x + y * y + z * z) ** 0.5
+        if (case, law) == (1, "npd-smc"):
+            # The paper's Table 2 is inconsistent here: eq. (34) on its RMSE_x, _y, _z
+            # gives 5.2851e-4, not the printed 5.0485e-4 (4.7 % less).
+            assert from_axes == pytest.approx(5.2851e-4, rel=1e-4)
+            continue
+        # eq. (34) on the printed per-axis values, to the printed 5 digits
+        assert from_axes == pytest.approx(total, rel=1e-4), law
+    t = PAPER_TABLES[case]
+    for other, quoted in PAPER_QUOTED_IMPROVEMENT[case].items():
+        # the text rounds the tables' improvement to whole per cent
+        assert improvement(t["npd-smc"][3], t[other][3]) == pytest.approx(quoted, abs=0.6)
+
+
+@pytest.mark.parametrize("case", [1, 2])
+@pytest.mark.parametrize("plant, switches", [("nominal", ("sign", "sat", "tanh")), ("lab", ("sat",))])
+def test_default_substeps_meet_the_convergence_criterion(model: DeltaModel, case: int, plant: str, switches) -> None:
+    # Halving the RK4 step changes every RMSE by < 0.1 % (the simulator's docstring says
+    # why the lab plant with sign switching is not in this list).
+    traj = case_trajectory(case, model=model)
+    for sw in switches:
+        rows = substep_study(model, load_plant(plant), traj, Gains.paper(),
+                             [ControllerSpec(law, sw) for law in LAWS],
+                             (DEFAULT_SUBSTEPS, 2 * DEFAULT_SUBSTEPS), jit=False)
+        assert rows[1]["max_rel_change"] < 1e-3, (plant, sw, rows)
+
+
+def test_compare_json_has_every_rmse_for_all_three_controllers(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["compare", "--case", "2", "--plant", "nominal", "--lead-in", "1", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert set(data["controllers"]) == {"npd", "pd-smc", "npd-smc"}
+    for law, row in data["controllers"].items():
+        for key in ("rmse_x", "rmse_y", "rmse_z", "rmse", "max_error", "rms_torque_all", "chattering"):
+            assert row[key] > 0, (law, key)
+        assert row["rmse"] == pytest.approx((row["rmse_x"] ** 2 + row["rmse_y"] ** 2 + row["rmse_z"] ** 2) ** 0.5, rel=1e-12)
+        assert row["paper"]["rmse"] == PAPER_TABLES[2][law][3]
+    assert set(data["improvement"]) == {"npd", "pd-smc"}
+    assert isinstance(data["ranking"]["paper_ranking_holds"], bool)
+
+
+def test_compare_table_and_lab_ensemble(model: DeltaModel) -> None:
+    c = compare(1, plant="lab", model=model, ensemble=3, lead_in=1.0)
+    assert all(len(c.runs[law]) == 3 for law in LAWS)
+    assert c.runs["npd"][0].t[0] == pytest.approx(0.0, abs=1e-12)  # metrics on the motion only
+    text = c.table()
+    for word in ("RMSE_x (m)", "RMSE (m)", "NPD+SMC", "PD+SMC", "paper", "ranking"):
+        assert word in text
+
+
+def test_compare_bad_input_exits_2(capsys: pytest.CaptureFixture[str], tmp_path) -> None:
+    assert main(["compare", "--case", "1", "--plant", "moon"]) == 2
+    assert "unknown plant 'moon'" in capsys.readouterr().err
+    bad = tmp_path / "g.toml"
+    bad.write_text("[gains]\nkp0 = 1\n")
+    assert main(["compare", "--case", "1", "--gains", str(bad)]) == 2
+    assert "missing key" in capsys.readouterr().err
+    assert main(["compare", "--case", "1", "--ensemble", "0"]) == 2

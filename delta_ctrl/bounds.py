@@ -101,6 +101,8 @@ _DESCRIPTIONS = {
 _CHUNK = 50_000
 _POOL = 64
 _STARTS = 3
+#: l_d has many local maxima (vertices of the torque and mass boxes): more starts.
+_STARTS_L_D = 6
 _IPOPT = {
     "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 200,
     "ipopt.tol": 1e-10, "ipopt.acceptable_tol": 1e-8, "error_on_fail": False,
@@ -584,7 +586,7 @@ class BoundsEngine:
     # ------------------------------------------------------------ one bound, start to end
     def compute(self, names: Sequence[str], samples: int = 10**6, *, V_m: float | None = None,
                 refine: bool = True, seed: int = 0, show_progress: bool | None = None,
-                starts: int = _STARTS, extra_starts: Mapping[str, Sequence[dict[str, Any]]] | None = None
+                starts: int | None = None, extra_starts: Mapping[str, Sequence[dict[str, Any]]] | None = None
                 ) -> dict[str, Bound]:
         """Sample, refine and package bounds ``names``.
 
@@ -603,8 +605,9 @@ class BoundsEngine:
             Seed of the scrambling.
         show_progress : bool, optional
             Progress on stderr; default when stderr is a terminal.
-        starts : int
-            Number of well separated best samples the refinement starts from (default 3).
+        starts : int, optional
+            Number of well separated best samples the refinement starts from (default 3;
+            6 for l_d).
         extra_starts : mapping, optional
             More starting points per bound, as reported argmax dicts (e.g. the optimum
             found for another V_m, whose speeds are then scaled to ``V_m``).
@@ -618,7 +621,9 @@ class BoundsEngine:
             best_state = {key: v[0] for key, v in self._decode(best_u[None, :], V_m or 1.0, k).items()}
             conv = list(record)
             if refine:
-                begin = [self._decode(u[None, :], V_m or 1.0, k) for u in _separated([u for _, u in pool], starts)]
+                k_starts = starts if starts is not None else (_STARTS_L_D if k == "l_d" else _STARTS)
+                rows = [u[: self._specs[k].dims] for _, u in pool]
+                begin = [self._decode(u[None, :], V_m or 1.0, k) for u in _separated(rows, k_starts)]
                 begin += [self.state_of(a, V_m) for a in (extra_starts or {}).get(k, ())]
                 for val, st in self.refine(k, begin, V_m=V_m):
                     if sign * val > sign * best_val:
@@ -673,10 +678,10 @@ class BoundsEngine:
 
 
 def _separated(rows: Sequence[NDArray[np.float64]], k: int = _STARTS, min_dist: float = 0.1) -> list[NDArray[np.float64]]:
-    """Up to ``k`` of ``rows`` (best first), each at least ``min_dist`` from those chosen (workspace columns)."""
+    """Up to ``k`` of the unit-cube ``rows`` (best first), each at least ``min_dist`` from those chosen."""
     chosen: list[NDArray[np.float64]] = []
     for u in rows:
-        if all(np.linalg.norm(u[:3] - c[:3]) >= min_dist for c in chosen):
+        if all(np.linalg.norm(u - c) >= min_dist for c in chosen):
             chosen.append(u)
         if len(chosen) == k:
             break

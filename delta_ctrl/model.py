@@ -511,7 +511,7 @@ class DeltaModel:
                     i = int(np.argmax(bad))
                     raise WorkspaceError(f"point {i}: {self._x_problem(arrays[0][i], ratio[i], float(side[i]))}")
                 diag = diag[2:]
-            found = self._q_batch_problem(res[0].T if name == "ik" else arrays[0], *diag)
+            found = self.conditioning_problem(res[0].T if name == "ik" else arrays[0], *diag)
             if found:
                 i, problem = found
                 prefix = f"x = {_fmt(arrays[0][i])} m: " if name == "ik" else ""
@@ -530,11 +530,27 @@ class DeltaModel:
             i = int(np.argmax(bad))
             return i, f"q = {_fmt(Qa[i])} rad is not finite"
         diag = evaluate_dense(self.mapped("conditioning", Qa.shape[0]), [Qa])
-        return self._q_batch_problem(Qa, *diag)
+        return self.conditioning_problem(Qa, *diag)
 
-    def _q_batch_problem(
+    def conditioning_problem(
         self, Q: NDArray[np.float64], disc: NDArray[np.float64], ka: NDArray[np.float64], kb: NDArray[np.float64]
     ) -> tuple[int, str] | None:
+        """The first configuration whose conditioning (outputs of ``functions.conditioning``) is bad.
+
+        Parameters
+        ----------
+        Q : ndarray, shape (N, 3)
+            The configurations, for the message.
+        disc, ka : ndarray, N entries
+            Discriminant and kappa_A of each configuration.
+        kb : ndarray, shape (3, N)
+            kappa_B of each arm and configuration.
+
+        Returns
+        -------
+        (int, str) or None
+            Index and reason of the first bad one, or None if all are valid.
+        """
         disc = disc.ravel()
         ka = ka.ravel()
         kb = kb.T

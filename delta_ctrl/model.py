@@ -34,15 +34,13 @@ from __future__ import annotations
 
 import math
 import os
-import shutil
-import warnings
 from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import WorkspaceError
-from .numeric import evaluate_dense, jit_options
+from .numeric import compile_functions, compiler, evaluate_dense
 from .params import DeltaParams
 
 __all__ = ["DeltaModel", "ModelFunctions", "ARM_AZIMUTHS", "HOME_POSITION"]
@@ -123,10 +121,11 @@ class DeltaModel:
         numpy wrappers raise :class:`WorkspaceError`. Default 1e-2, i.e. a Jacobian
         at most about a hundred times worse conditioned than at its best.
     jit : bool, optional
-        Compile the batched functions to C with the system compiler (CasADi's
-        ``shell`` JIT, about 0.2 s per function on first use). Default: on when a C
-        compiler is found and the environment variable ``DELTA_CTRL_JIT`` is not
-        ``0``; if compilation fails the CasADi virtual machine is used.
+        Generate C code for the batched functions and compile it with the system
+        compiler (about 0.3 s per function the first time; the library is cached on
+        disk, see :func:`delta_ctrl.numeric.compile_functions`). Default: on when a C
+        compiler is found and the environment variable ``DELTA_CTRL_JIT`` is not ``0``;
+        if compilation fails the CasADi virtual machine is used.
 
     Notes
     -----
@@ -436,17 +435,7 @@ class DeltaModel:
             expr_fn = ca.Function(base_name + "_checked", syms, [ca.cse(o) for o in outs])
         else:
             expr_fn = getattr(self.functions, name)
-        fn = expr_fn
-        if self.jit:
-            try:
-                fn = ca.Function(
-                    expr_fn.name() + "_jit", expr_fn.sx_in(), expr_fn.call(expr_fn.sx_in()),
-                    jit_options(),
-                )
-            except RuntimeError as exc:  # no working C compiler: stay on the virtual machine
-                warnings.warn(f"delta_ctrl: JIT compilation unavailable ({exc}); using the CasADi VM")
-                self.jit = False
-                fn = expr_fn
+        fn = compile_functions([expr_fn], f"delta_ctrl_{expr_fn.name()}", ("-O2",))[0] if self.jit else expr_fn
         self._compiled_cache[name] = fn
         return fn
 
@@ -588,7 +577,7 @@ def _threads() -> int:
 def _jit_default() -> bool:
     if os.environ.get("DELTA_CTRL_JIT", "1").strip() in ("0", "false", "no", "off"):
         return False
-    return shutil.which(os.environ.get("CC", "gcc")) is not None or shutil.which("cc") is not None
+    return compiler() is not None
 
 
 def _unstack(out: NDArray[np.float64], n: int) -> NDArray[np.float64]:

@@ -6,11 +6,19 @@ function, so the batched paths hand CasADi raw numpy buffers instead.
 
 from __future__ import annotations
 
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import warnings
+from pathlib import Path
+
 import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["evaluate_dense", "jit_options"]
+__all__ = ["evaluate_dense", "compile_functions", "cache_dir", "compiler", "jit_options"]
 
 
 def evaluate_dense(fn: ca.Function, arrays: list[NDArray[np.float64]]) -> list[NDArray[np.float64]]:
@@ -47,26 +55,97 @@ def evaluate_dense(fn: ca.Function, arrays: list[NDArray[np.float64]]) -> list[N
     return [o.T for o in outs]
 
 
+def cache_dir() -> Path:
+    """Where compiled CasADi libraries are kept: ``$DELTA_CTRL_CACHE``, else ``~/.cache/delta_ctrl``.
+
+    Files are named by a hash of their C source, compiler and flags, so a library is
+    compiled once per machine and reused by every later process; deleting the folder is
+    always safe.
+    """
+    env = os.environ.get("DELTA_CTRL_CACHE")
+    base = Path(env) if env else Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "delta_ctrl"
+    base.mkdir(parents=True, exist_ok=True)
+    return base
+
+
+def compiler() -> str | None:
+    """The C compiler used for generated code (``$CC``, else gcc or cc), or None if there is none."""
+    for cand in (os.environ.get("CC"), "gcc", "cc"):
+        if cand and shutil.which(cand):
+            return cand
+    return None
+
+
+def compile_functions(
+    functions: list[ca.Function], name: str, flags: tuple[str, ...] = ("-O3", "-march=native")
+) -> list[ca.Function]:
+    """Generate C code for ``functions``, compile it with gcc into one library, load it.
+
+    The library is cached on disk (:func:`cache_dir`), keyed by the SHA-256 of the C
+    source, the compiler and the flags. Without a C compiler, or if compiling fails, the
+    functions are returned as they are (CasADi's virtual machine) with a warning.
+
+    Parameters
+    ----------
+    functions : list of casadi.Function
+        Functions with distinct names; their dependencies are generated with them.
+    name : str
+        A readable prefix of the library's file name.
+    flags : tuple of str, optional
+        Compiler flags.
+
+    Returns
+    -------
+    list of casadi.Function
+        The compiled functions (``casadi.external``), in the order given.
+    """
+    cc = compiler()
+    if cc is None:
+        warnings.warn("delta_ctrl: no C compiler found; using the CasADi virtual machine (slower)")
+        return list(functions)
+    gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+    for f in functions:
+        gen.add(f)
+    source = gen.dump()
+    key = hashlib.sha256("\0".join([source, cc, *flags, ca.__version__]).encode()).hexdigest()[:20]
+    folder = cache_dir()
+    lib = folder / f"{name}_{key}.so"
+    if not lib.exists():
+        fd, tmp_c = tempfile.mkstemp(prefix=f".{name}_", suffix=".c", dir=folder)
+        with os.fdopen(fd, "w") as fh:
+            fh.write(source)
+        tmp_so = tmp_c[:-2] + ".so"
+        try:
+            proc = subprocess.run([cc, *flags, "-fPIC", "-shared", tmp_c, "-o", tmp_so, "-lm"],
+                                  capture_output=True, text=True, check=False)
+            if proc.returncode != 0:
+                warnings.warn(f"delta_ctrl: compiling {name} failed ({proc.stderr.strip()[:300]}); "
+                              "using the CasADi virtual machine")
+                return list(functions)
+            os.replace(tmp_so, lib)
+        finally:
+            for leftover in (tmp_c, tmp_so):
+                if os.path.exists(leftover):
+                    os.unlink(leftover)
+    return [ca.external(f.name(), str(lib)) for f in functions]
+
+
 def _jit_dir() -> str:
-    """The folder for JIT sources and objects: one per user under the system temp folder.
+    """The folder for CasADi's JIT sources and objects: one per user under the system temp folder.
 
     CasADi removes each file it writes once the Function is gone; file names are unique.
     """
-    import os
-    import tempfile
-
     folder = os.path.join(tempfile.gettempdir(), f"delta_ctrl_jit-{os.getuid() if hasattr(os, 'getuid') else 'user'}")
     os.makedirs(folder, mode=0o700, exist_ok=True)
     return folder
 
 
 def jit_options(flags: tuple[str, ...] = ("-O2",)) -> dict:
-    """CasADi options that JIT-compile a Function with the system C compiler.
+    """CasADi options that JIT-compile a Function with the system C compiler (not cached).
 
-    Sources and objects go to a temporary folder, never the working directory.
+    Sources and objects go to a temporary folder, never the working directory. Prefer
+    :func:`compile_functions`, which keeps the compiled library for later processes.
     """
-    import os
-
     folder = _jit_dir()
     return {
         "jit": True,

@@ -15,10 +15,10 @@ One control period T (default 1 ms, the paper's sampling time) is one step:
 The step is one CasADi SX function of (state, reference, parameters), the parameters
 being the gains, phi and a one-hot selection of the law, so that one compiled function
 serves every controller and gain set. Runs are evaluated by a ``mapaccum`` of the step
-over chunks of samples, JIT-compiled to C with the system compiler: no Python per step.
+over chunks of samples, generated as C and compiled with gcc (cached on disk): no Python per step.
 After each chunk the states are checked; NaN, inf or a configuration that leaves the
 robot's workspace raises :class:`~delta_ctrl.errors.SimulationError` with the time and
-the state. Many runs at once (:meth:`Simulator.run_many`) map the chunk function over
+the state. Many runs at once (:meth:`Simulator.run_many`) map the chunk functions over
 the runs on two threads.
 
 The number of RK4 sub-steps, :data:`DEFAULT_SUBSTEPS`, comes from the convergence study
@@ -33,7 +33,6 @@ not integration error, and it is reported as such (:meth:`Simulator.ensemble`).
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol, Sequence
@@ -48,7 +47,7 @@ from .gains import Gains
 from .fileio import atomic_write
 from .metrics import Metrics, tracking_metrics
 from .model import DeltaModel
-from .numeric import evaluate_dense, jit_options
+from .numeric import compile_functions, evaluate_dense
 from .plant import PlantSpec
 
 __all__ = [
@@ -64,8 +63,9 @@ __all__ = [
 DEFAULT_DT = 1e-3
 #: RK4 sub-steps per control period, from :func:`substep_study` (see its docstring).
 DEFAULT_SUBSTEPS = 1
-#: Samples per compiled chunk.
-DEFAULT_CHUNK = 64
+#: Samples per call of the compiled chunk functions: long chunks for the bulk of a run,
+#: short ones for its end (so at most CHUNKS[-1] - 1 samples are computed in vain).
+CHUNKS: tuple[int, int] = (256, 16)
 
 #: (law, switch) pairs the compiled step can select at run time.
 _COMBOS: tuple[tuple[str, str], ...] = tuple(
@@ -231,10 +231,10 @@ class Simulator:
         Control period T [s] (default 1 ms).
     substeps : int, optional
         RK4 sub-steps per period (default :data:`DEFAULT_SUBSTEPS`).
-    chunk : int, optional
-        Samples per compiled ``mapaccum`` call.
     jit : bool, optional
-        Compile to C (default: as the model, i.e. when a C compiler is found).
+        Generate C code and compile it with gcc (default: as the model, i.e. when a C
+        compiler is found). The library is cached on disk
+        (:func:`delta_ctrl.numeric.compile_functions`): compiled once per machine.
     """
 
     def __init__(
@@ -244,7 +244,6 @@ class Simulator:
         *,
         dt: float = DEFAULT_DT,
         substeps: int = DEFAULT_SUBSTEPS,
-        chunk: int = DEFAULT_CHUNK,
         jit: bool | None = None,
     ) -> None:
         if not (np.isfinite(dt) and dt > 0):
@@ -255,17 +254,17 @@ class Simulator:
         self.plant = plant
         self.dt = float(dt)
         self.substeps = int(substeps)
-        self.chunk = int(chunk)
         self.jit = model.jit if jit is None else bool(jit)
         self.true_params = plant.true_params(model.params)
-        key = (model.params, plant, self.dt, self.substeps, self.chunk, self.jit)
+        key = (model.params, plant, self.dt, self.substeps, self.jit)
         if key not in _CHUNK_CACHE:
             _CHUNK_CACHE[key] = self._build()
-        self.step_function, self.chunk_function = _CHUNK_CACHE[key]
-        self._many: dict[int, ca.Function] = {}
+        self.step_function, *chunks = _CHUNK_CACHE[key]
+        self.chunk_functions: dict[int, ca.Function] = dict(zip(CHUNKS, chunks))
+        self._many: dict[tuple[int, int], ca.Function] = {}
 
     # ------------------------------------------------------------------ building
-    def _build(self) -> tuple[ca.Function, ca.Function]:
+    def _build(self) -> list[ca.Function]:
         plant, dt = self.plant, self.dt
         fd = DeltaModel(self.true_params, jit=False).functions.forward_dynamics_vr
         tau_max = self.model.params.torque_limit
@@ -311,20 +310,17 @@ class Simulator:
                        ca.vertcat(disc, kappa_a, kappa_b)])
         step = ca.Function("closed_loop_step", [z, r, p], outs, ["z", "r", "p"], ["z_next", "tau", "x", "cond"])
 
-        zs = ca.MX.sym("z0", _N_STATE)
-        rs = ca.MX.sym("R", _N_REF, self.chunk)
-        ps = ca.MX.sym("p", p.numel())
-        acc = step.mapaccum("closed_loop", self.chunk)
-        chunk_out = acc(zs, rs, ca.repmat(ps, 1, self.chunk))
-        chunk_fn = ca.Function("closed_loop_chunk", [zs, rs, ps], chunk_out, ["z0", "R", "p"], ["Z", "tau", "x", "cond"])
+        functions = [step]
+        for size in CHUNKS:
+            zs = ca.MX.sym("z0", _N_STATE)
+            rs = ca.MX.sym("R", _N_REF, size)
+            ps = ca.MX.sym("p", p.numel())
+            out = step.mapaccum(f"closed_loop_{size}", size)(zs, rs, ca.repmat(ps, 1, size))
+            functions.append(ca.Function(f"closed_loop_chunk_{size}", [zs, rs, ps], out,
+                                         ["z0", "R", "p"], ["Z", "tau", "x", "cond"]))
         if self.jit:
-            opts = jit_options(("-O3", "-march=native"))
-            try:
-                chunk_fn = ca.Function("closed_loop_chunk_c", [zs, rs, ps], chunk_fn.call([zs, rs, ps]), opts)
-                step = ca.Function("closed_loop_step_c", step.sx_in(), step.call(step.sx_in()), opts)
-            except RuntimeError as exc:
-                warnings.warn(f"delta_ctrl: JIT compilation unavailable ({exc}); using the CasADi VM")
-        return step, chunk_fn
+            functions = compile_functions(functions, "delta_ctrl_closed_loop")
+        return functions
 
     # ------------------------------------------------------------------ running
     def parameters(
@@ -365,7 +361,7 @@ class Simulator:
                 raise ConfigError(f"disturbance must have shape ({n}, 3), got {extra.shape}")
             w = w + extra
         R = np.hstack([reference.q, reference.qd, w])
-        pad = (-n) % self.chunk
+        pad = _segments(n)[-1][1] - n
         if pad:
             R = np.vstack([R, np.repeat(R[-1:], pad, axis=0)])
         return R
@@ -458,39 +454,39 @@ class Simulator:
         Rs = [self._inputs(ref, d) for d in dists]
         P = np.stack([self.parameters(g, s, o) for g, s, o in zip(gains, specs, offs)])
         Z0 = np.stack([self.initial_state(ref, o) for o in offs])
-        K = self.chunk
-        n_chunks = Rs[0].shape[0] // K
-        states = np.empty((m, n_chunks * K + 1, _N_STATE))
-        torques = np.empty((m, n_chunks * K, 3))
-        xs = np.empty((m, n_chunks * K, 3))
+        total = Rs[0].shape[0]
+        states = np.empty((m, total + 1, _N_STATE))
+        torques = np.empty((m, total, 3))
+        xs = np.empty((m, total, 3))
         states[:, 0] = Z0
-        fn = self._mapped(m)
-        for c in range(n_chunks):
-            sl = slice(c * K, (c + 1) * K)
-            R = np.concatenate([Rk[sl] for Rk in Rs])
-            Z, T, X, D = evaluate_dense(fn, [Z0, R, P])
+        for start, stop in _segments(n):
+            K = stop - start
+            R = np.concatenate([Rk[start:stop] for Rk in Rs])
+            Z, T, X, D = evaluate_dense(self._mapped(K, m), [Z0, R, P])
             Zc = Z.T.reshape(m, K, _N_STATE)
-            states[:, sl.start + 1: sl.stop + 1] = Zc
-            torques[:, sl] = T.T.reshape(m, K, 3)
-            xs[:, sl] = X.T.reshape(m, K, 3)
-            valid = min(K, n - sl.start)  # samples of this chunk inside the reference
-            self._check(states[:, sl.start: sl.start + valid], D.T.reshape(m, K, 5)[:, :valid], ref, sl.start)
+            states[:, start + 1: stop + 1] = Zc
+            torques[:, start:stop] = T.T.reshape(m, K, 3)
+            xs[:, start:stop] = X.T.reshape(m, K, 3)
+            valid = min(K, n - start)  # samples of this chunk inside the reference
+            self._check(states[:, start: start + valid], D.T.reshape(m, K, 5)[:, :valid], ref, start)
             Z0 = Zc[:, -1].copy()
         return [
             SimResult(
                 t=ref.t.copy(), q=states[k, :n, 0:3].copy(), qd=states[k, :n, 3:6].copy(),
                 tau=torques[k, :n].copy(), x=xs[k, :n].copy(), x_d=ref.x.copy(), q_d=ref.q.copy(),
                 controller=specs[k], plant=self.plant.name, gains=gains[k],
-                info={"dt": self.dt, "substeps": self.substeps, "chunk": K},
+                info={"dt": self.dt, "substeps": self.substeps},
             )
             for k in range(m)
         ]
 
-    def _mapped(self, m: int) -> ca.Function:
-        fn = self._many.get(m)
+    def _mapped(self, size: int, m: int) -> ca.Function:
+        """The chunk function of ``size`` samples, mapped over ``m`` runs on two threads."""
+        fn = self._many.get((size, m))
         if fn is None:
-            fn = self.chunk_function if m == 1 else self.chunk_function.map(m, "thread", 2)
-            self._many[m] = fn
+            base = self.chunk_functions[size]
+            fn = base if m == 1 else base.map(m, "thread", 2)
+            self._many[(size, m)] = fn
         return fn
 
     def _check(self, block: NDArray[np.float64], cond: NDArray[np.float64], ref: Reference, first: int) -> None:
@@ -534,6 +530,17 @@ class Simulator:
             out[k] = np.asarray(z[0:3]).ravel()
             z = self.step_function(z, R[k], p)[0]
         return out
+
+
+def _segments(n: int) -> list[tuple[int, int]]:
+    """Sample ranges [start, stop) covering n samples: long chunks, then short ones."""
+    big, small = CHUNKS
+    out = [(k, k + big) for k in range(0, (n // big) * big, big)]
+    start = out[-1][1] if out else 0
+    while start < n:
+        out.append((start, start + small))
+        start += small
+    return out
 
 
 def _per_run(items: Sequence[Any], m: int, name: str) -> list[Any]:

@@ -63,7 +63,7 @@ from numpy.typing import ArrayLike, NDArray
 from .errors import ConfigError, WorkspaceError
 from .mismatch import Mismatch
 from .model import DeltaModel
-from .numeric import evaluate_dense, jit_options
+from .numeric import compile_functions, evaluate_dense
 from .workspace import SpeedBound, Workspace, sobol_chunks
 
 __all__ = [
@@ -223,13 +223,8 @@ def _progress(enabled: bool) -> Callable[[str], None]:
 
 
 def _compile(fn: ca.Function, jit: bool) -> ca.Function:
-    """``fn`` (SX) compiled to C when ``jit`` (as the model's batched path); else as it is."""
-    if jit:
-        try:
-            return ca.Function(fn.name() + "_jit", fn.sx_in(), fn.call(fn.sx_in()), jit_options(("-O1",)))
-        except RuntimeError:  # no working compiler: the virtual machine
-            pass
-    return fn
+    """``fn`` (SX) compiled to C when ``jit`` (as the model's batched path, cached on disk); else as it is."""
+    return compile_functions([fn], f"delta_ctrl_bounds_{fn.name()}", ("-O1",))[0] if jit else fn
 
 
 # ---------------------------------------------------------------------------- the engine

@@ -18,7 +18,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["evaluate_dense", "compile_functions", "cache_dir", "compiler", "jit_options"]
+__all__ = ["evaluate_dense", "compile_functions", "cache_dir", "compiler"]
 
 
 def evaluate_dense(fn: ca.Function, arrays: list[NDArray[np.float64]]) -> list[NDArray[np.float64]]:
@@ -129,28 +129,3 @@ def compile_functions(
                     os.unlink(leftover)
     return [ca.external(f.name(), str(lib)) for f in functions]
 
-
-def _jit_dir() -> str:
-    """The folder for CasADi's JIT sources and objects: one per user under the system temp folder.
-
-    CasADi removes each file it writes once the Function is gone; file names are unique.
-    """
-    folder = os.path.join(tempfile.gettempdir(), f"delta_ctrl_jit-{os.getuid() if hasattr(os, 'getuid') else 'user'}")
-    os.makedirs(folder, mode=0o700, exist_ok=True)
-    return folder
-
-
-def jit_options(flags: tuple[str, ...] = ("-O2",)) -> dict:
-    """CasADi options that JIT-compile a Function with the system C compiler (not cached).
-
-    Sources and objects go to a temporary folder, never the working directory. Prefer
-    :func:`compile_functions`, which keeps the compiled library for later processes.
-    """
-    folder = _jit_dir()
-    return {
-        "jit": True,
-        "compiler": "shell",
-        "jit_name": "delta_ctrl_jit",
-        "jit_temp_suffix": True,
-        "jit_options": {"flags": list(flags), "verbose": False, "directory": folder + os.sep},
-    }

@@ -603,7 +603,7 @@ def _fail(pc: PathConstraints, i: int, why: str, path: Path, lo: float | None = 
     if lo is not None and hi is not None:
         parts.append(f"(needs sd^2 >= {lo:.4g} but at most {max(hi, 0):.4g} m^2/s^2 is admissible)")
     # Name the limits in conflict at rest there.
-    A, B, C = pc.A[min(i, pc.A.shape[0] - 1)], pc.B[min(i, pc.B.shape[0] - 1)], pc.C[min(i, pc.C.shape[0] - 1)]
+    A, C = pc.A[min(i, pc.A.shape[0] - 1)], pc.C[min(i, pc.C.shape[0] - 1)]
     viol = [pc.labels[j] for j in range(A.size) if A[j] == 0 and C[j] < 0]
     lower = [(C[j] / A[j], pc.labels[j]) for j in range(A.size) if A[j] < 0]
     upper = [(C[j] / A[j], pc.labels[j]) for j in range(A.size) if A[j] > 0]

@@ -48,7 +48,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.stats import qmc
 
 from .config import check_finite, check_number_fields, check_positive, from_mapping, read_toml
-from .errors import ConfigError, WorkspaceError
+from .errors import ConfigError
 from .model import DeltaModel
 
 __all__ = [

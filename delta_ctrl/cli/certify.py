@@ -10,16 +10,22 @@ Exit status 0 when (15), (16) and (17) all hold, 1 when one fails, 2 on bad inpu
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 import numpy as np
 
 from ..certificate import DEFAULT_SYNTHESIS_MARGIN, Certificate, certify_trajectory
 from ..errors import ConfigError
-from ..gains import PAPER_GAINS_FILE, load_gains
 from ..model import DeltaModel
 from .bounds import add_bounds_options, bounds_table, load_mismatch_option, load_workspace_option
-from .common import add_json_option, add_robot_option, format_table, load_robot, print_json
+from .common import (
+    add_gains_option,
+    add_json_option,
+    add_robot_option,
+    format_table,
+    load_gains_option,
+    load_robot,
+    print_json,
+)
 
 __all__ = ["register", "run", "certificate_report"]
 
@@ -41,8 +47,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``certify`` subcommand."""
     p = sub.add_parser("certify", help="verdict on a gains file: inequalities (15)-(17) with their margins")
     add_robot_option(p)
-    p.add_argument("--gains", metavar="FILE", type=Path, default=None,
-                   help=f"gains (TOML, [gains] table); default {PAPER_GAINS_FILE.name} (the paper's)")
+    add_gains_option(p)
     p.add_argument("--case", type=int, choices=(1, 2), default=1,
                    help="trajectory of DESIGN.md §5 for alpha and V_m (default 1)")
     add_bounds_options(p, default_samples=DEFAULT_SAMPLES)
@@ -90,8 +95,7 @@ def certificate_report(cert: Certificate) -> str:
 def run(args: argparse.Namespace) -> int:
     """Certify; exit status 0 certified, 1 not certified."""
     params, src = load_robot(args.robot)
-    gains_src = args.gains if args.gains is not None else PAPER_GAINS_FILE
-    gains = load_gains(gains_src)
+    gains, gains_src = load_gains_option(args.gains)
     ws = load_workspace_option(args)
     mismatch, msrc = load_mismatch_option(args)
     model = DeltaModel(params)

@@ -130,6 +130,36 @@ class Comparison:
         paper = sorted(LAWS, key=lambda law: PAPER_TABLES[self.case][law][3])
         return ours, paper
 
+    def ties(self) -> list[tuple[str, str]]:
+        """Neighbours in our ranking whose mean RMSE differ by less than two standard errors.
+
+        The standard error of a difference of ensemble means is
+        ``sqrt(s_a^2 / n_a + s_b^2 / n_b)``; with an exact sensor (one run each) there
+        is no spread and only equal values tie.
+        """
+        ours, _ = self.ranking()
+        out = []
+        for a, b in zip(ours, ours[1:]):
+            sa, sb = self.statistics(a), self.statistics(b)
+            se = float(np.hypot(sa["rmse_std"] / np.sqrt(sa["realisations"]),
+                                sb["rmse_std"] / np.sqrt(sb["realisations"])))
+            if sb["rmse"] - sa["rmse"] <= 2.0 * se:
+                out.append((a, b))
+        return out
+
+    def paper_ranking_holds(self) -> bool | None:
+        """True if our ranking is the paper's, False if it differs, None if a tie leaves it open."""
+        ours, paper = self.ranking()
+        if ours == paper:
+            return None if self.ties() else True
+        # a different order may still be the paper's within the spread: swap tied neighbours
+        for a, b in self.ties():
+            i = ours.index(a)
+            swapped = ours[:i] + [b, a] + ours[i + 2:]
+            if swapped == paper:
+                return None
+        return False
+
     def as_dict(self) -> dict[str, Any]:
         """Everything for ``--json``: per controller our metrics beside the paper's."""
         ours, paper = self.ranking()
@@ -151,7 +181,8 @@ class Comparison:
                 for law in LAWS
             },
             "improvement": self.improvements(),
-            "ranking": {"ours": ours, "paper": paper, "paper_ranking_holds": ours == paper},
+            "ranking": {"ours": ours, "paper": paper, "ties": [list(t) for t in self.ties()],
+                        "paper_ranking_holds": self.paper_ranking_holds()},
         }
 
     def table(self) -> str:
@@ -186,9 +217,16 @@ class Comparison:
             lines.append(f"NPD+SMC improves the RMSE over {LAW_TITLES[other]}: ours {i['ours']:+.1f} %, "
                          f"paper {i['paper_quoted']:.0f} % (its table gives {i['paper_tables']:.1f} %)")
         ours, paper = self.ranking()
-        verdict = "holds" if ours == paper else "does not hold"
-        lines.append("ranking, best first: ours " + " < ".join(LAW_TITLES[x] for x in ours)
-                     + "; paper " + " < ".join(LAW_TITLES[x] for x in paper) + f": the paper's ranking {verdict}")
+        ties = set(self.ties())
+        ranked = LAW_TITLES[ours[0]]
+        for a, b in zip(ours, ours[1:]):
+            ranked += (" ~ " if (a, b) in ties else " < ") + LAW_TITLES[b]
+        holds = self.paper_ranking_holds()
+        verdict = {True: "holds", False: "does not hold", None: "is not resolved (a tie)"}[holds]
+        lines.append(f"ranking, best first: ours {ranked}; paper " + " < ".join(LAW_TITLES[x] for x in paper)
+                     + f": the paper's ranking {verdict}")
+        if ties:
+            lines.append("(~: the ensemble means differ by less than two standard errors)")
         return "\n".join(lines)
 
 

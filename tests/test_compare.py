@@ -57,7 +57,7 @@ def test_compare_json_has_every_rmse_for_all_three_controllers(capsys: pytest.Ca
         assert row["rmse"] == pytest.approx((row["rmse_x"] ** 2 + row["rmse_y"] ** 2 + row["rmse_z"] ** 2) ** 0.5, rel=1e-12)
         assert row["paper"]["rmse"] == PAPER_TABLES[2][law][3]
     assert set(data["improvement"]) == {"npd", "pd-smc"}
-    assert isinstance(data["ranking"]["paper_ranking_holds"], bool)
+    assert data["ranking"]["paper_ranking_holds"] in (True, False, None)
 
 
 def test_compare_table_and_lab_ensemble(model: DeltaModel) -> None:

@@ -2,12 +2,15 @@
 
 Every file the workbench writes (trajectories, simulation series, figures, reports) goes
 through :func:`atomic_write`: the content is written to a temporary file in the target's
-folder, then renamed over the target.
+folder, then renamed over the target. A set of files that belong together (the report's
+directory) goes through :func:`atomic_directory`: it is filled in a temporary sibling
+directory, which then replaces the target by renames.
 """
 
 from __future__ import annotations
 
 import os
+import shutil
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -15,7 +18,7 @@ from typing import IO, Any
 
 from .errors import ConfigError
 
-__all__ = ["atomic_write"]
+__all__ = ["atomic_write", "atomic_directory", "check_directory_target"]
 
 
 def atomic_write(path: str | Path, writer: Callable[[IO[Any]], Any], *, binary: bool = False) -> Path:
@@ -54,6 +57,76 @@ def atomic_write(path: str | Path, writer: Callable[[IO[Any]], Any], *, binary: 
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+    return target
+
+
+def atomic_directory(path: str | Path, fill: Callable[[Path], Any]) -> Path:
+    """Create or replace the directory ``path`` with what ``fill`` writes into a fresh one.
+
+    ``fill`` is called with an empty temporary directory beside the target (same file
+    system); when it returns, the previous directory (if any) is moved aside, the new one
+    renamed into place, and the previous one removed. If ``fill`` or a rename fails, the
+    temporary directory is removed and the previous directory is left (or put back) as it
+    was: no partial directory and no stray files remain.
+
+    Parameters
+    ----------
+    path : str or Path
+        The target directory; its parent must exist.
+    fill : callable
+        Called with the temporary directory's path; writes the files.
+
+    Returns
+    -------
+    Path
+        The target.
+
+    Raises
+    ------
+    ConfigError
+        If the parent does not exist or is not writable, or the target is not a directory.
+    """
+    target = Path(path)
+    parent = target.parent if str(target.parent) else Path(".")
+    check_directory_target(target)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=parent))
+    old: Path | None = None
+    try:
+        fill(tmp)
+        os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp creates 0700; give the usual mode
+        if target.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=parent))
+            os.replace(target, old)  # an empty directory is replaced by the rename
+        os.replace(tmp, target)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        if old is not None and not target.exists():
+            os.replace(old, target)
+        elif old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+        raise
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+    return target
+
+
+def check_directory_target(path: str | Path) -> Path:
+    """Check that :func:`atomic_directory` can write ``path``; return it.
+
+    Raises
+    ------
+    ConfigError
+        If the parent does not exist, is not a writable directory, or ``path`` exists and
+        is not a directory.
+    """
+    target = Path(path)
+    parent = target.parent if str(target.parent) else Path(".")
+    if not parent.is_dir():
+        raise ConfigError(f"cannot write {target}: directory {parent} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ConfigError(f"cannot write {target}: directory {parent} is not writable")
+    if target.exists() and not target.is_dir():
+        raise ConfigError(f"cannot write {target}: it exists and is not a directory")
     return target
 
 

@@ -15,24 +15,22 @@ from delta_ctrl.gains import Gains
 PAPER = Gains.paper()
 
 
-def kp_by_hand(e: float, g: Gains) -> float:
-    # eq. (13), branch by branch as printed
-    raw = g.kp0 * abs(e) ** (g.alpha1 - 1) if abs(e) > g.delta1 else g.kp0 * g.delta1 ** (g.alpha1 - 1)
-    if raw >= g.kp_max:
-        return g.kp_max
-    if raw <= g.kp_min:
-        return g.kp_min
+def _gain_by_hand(x: float, k0: float, alpha: float, delta: float, lo: float, hi: float) -> float:
+    # eqs. (13)/(14), branch by branch as printed
+    raw = k0 * abs(x) ** (alpha - 1) if abs(x) > delta else k0 * delta ** (alpha - 1)
+    if raw >= hi:
+        return hi
+    if raw <= lo:
+        return lo
     return raw
+
+
+def kp_by_hand(e: float, g: Gains) -> float:
+    return _gain_by_hand(e, g.kp0, g.alpha1, g.delta1, g.kp_min, g.kp_max)
 
 
 def kd_by_hand(ed: float, g: Gains) -> float:
-    # eq. (14)
-    raw = g.kd0 * abs(ed) ** (g.alpha2 - 1) if abs(ed) > g.delta2 else g.kd0 * g.delta2 ** (g.alpha2 - 1)
-    if raw >= g.kd_max:
-        return g.kd_max
-    if raw <= g.kd_min:
-        return g.kd_min
-    return raw
+    return _gain_by_hand(ed, g.kd0, g.alpha2, g.delta2, g.kd_min, g.kd_max)
 
 
 @pytest.mark.parametrize(

@@ -24,11 +24,16 @@ the runs on two threads.
 The number of RK4 sub-steps, :data:`DEFAULT_SUBSTEPS`, comes from the convergence study
 :func:`substep_study` on the paper's two cases: halving the 1 ms step (1 -> 2 sub-steps)
 changes the RMSE of every law by at most 2e-8 (relative) on the nominal plant with each
-switching function, and by at most 4e-4 on the lab plant with ``sat`` or ``tanh``. On the
+switching function, and by at most 1e-3 on the lab plant with ``sat`` or ``tanh``. On the
 lab plant with ``sign`` the RMSE moves by several per cent between *any* two settings,
-1 or 8 sub-steps alike, and by as much under a 1e-9 rad change of the encoder offset: a
-quantised sign loop is discontinuous, so that spread is a property of the closed loop,
-not integration error, and it is reported as such (:meth:`Simulator.ensemble`).
+1 or 8 sub-steps alike, even though the integrator itself converges at fourth order
+(the state after the first step differs by 4.5e-9, 3.1e-10, 2.0e-11 rad between 1-2,
+2-4, 4-8 sub-steps). The closed loop amplifies it: once a perturbation moves a joint
+across an encoder count, the sign term switches at another sample and the run follows
+another, equally plausible path. A constant disturbance of 1e-6 N m, a millionth of the
+model mismatch, changes that RMSE by 9 % (case 1) to 24 % (case 2); 1e-9 N m, which
+flips no count, by 2e-7. So that spread is a property of the quantised sign loop, not
+integration error, and it is reported as such (:meth:`Simulator.ensemble`).
 """
 
 from __future__ import annotations
@@ -410,11 +415,12 @@ class Simulator:
         """``n`` runs of each controller, differing only in the encoder's offset.
 
         With a quantising encoder and sign switching the sampled closed loop is
-        discontinuous: a perturbation of 1e-9 rad can flip a count and change the RMSE by
-        several per cent. Its RMSE is then a random variable, and what can be compared is
-        its distribution over realisations that a real robot would equally produce (the
-        encoder's count boundaries lie anywhere relative to the joint's zero). With an
-        exact sensor all realisations are the same and one run is made.
+        discontinuous: a perturbation that moves a joint across one encoder count changes
+        the RMSE by several per cent (see the module docstring). Its RMSE is then a random
+        variable, and what can be compared is its distribution over realisations that a
+        real robot would equally produce (the encoder's count boundaries lie anywhere
+        relative to the joint's zero). With an exact sensor all realisations are the same
+        and one run is made.
 
         Returns
         -------

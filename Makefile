@@ -20,8 +20,10 @@ setup: $(STAMP)
 test: setup
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q
 
+# The design report of both cases (HTML and PDF) in reports/latest; prints where it
+# wrote and its wall time.
 report: setup
-	$(BIN)/delta-ctrl model
+	$(BIN)/delta-ctrl report
 
 bench: setup
 	@for b in benchmarks/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done

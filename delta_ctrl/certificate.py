@@ -27,6 +27,8 @@ Design help:
   accelerations (a time scaling: ``qdd_d -> s qdd_d``, ``qd_d -> sqrt(s) qd_d``, V_m derived
   from the trajectory scaling with ``sqrt(s)``), under which the given gains still certify.
   mu scales exactly with V_m (C is linear in qd); l_d is recomputed at each V_m.
+- :func:`margins_against_speed`: the margins of (15)-(17) over a range of V_m, with the
+  same scaling (the report's envelope figure).
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from .bounds import Bounds, BoundsEngine, alpha_bound, compute_bounds
 from .errors import ConfigError
@@ -57,6 +59,9 @@ __all__ = [
     "certify_trajectory",
     "synthesize",
     "envelope",
+    "at_speed",
+    "MarginCurve",
+    "margins_against_speed",
     "DEFAULT_SYNTHESIS_MARGIN",
 ]
 
@@ -317,6 +322,94 @@ def _largest(ok: Callable[[float], bool], rtol: float, lo: float = 0.0, start: f
     return a
 
 
+def at_speed(bound_values: Mapping[str, float], V_m: float) -> dict[str, float]:
+    """The bound values with the joint speed bound moved to ``V_m`` (l_d kept as given).
+
+    mu scales exactly with V_m, since C(q, qd) is linear in qd; beta1, beta2, K_c, K_G and
+    alpha do not depend on it. l_d does, and is recomputed by the callers that need it
+    (:func:`envelope`, :func:`margins_against_speed`).
+    """
+    V0 = bound_values["V_m"]
+    return {**bound_values, "V_m": float(V_m), "mu": bound_values["mu"] * float(V_m) / V0}
+
+
+def _l_d_at_speed(bounds: Bounds, engine: BoundsEngine, samples: int) -> Callable[[float], float]:
+    """l_d(V_m), recomputed by ``engine`` (Sobol samples, refined from the nominal optimum), cached."""
+    cache: dict[float, float] = {}
+
+    def l_d(V: float) -> float:
+        if V not in cache:
+            cache[V] = engine.compute(["l_d"], samples, V_m=V, show_progress=False, starts=1,
+                                      extra_starts={"l_d": [bounds.l_d.argmax]})["l_d"].value
+        return cache[V]
+
+    return l_d
+
+
+@dataclass(frozen=True)
+class MarginCurve:
+    """The margins of (15)-(17) for given gains over a range of joint speed bounds V_m."""
+
+    V_m: NDArray[np.float64]
+    """(K,) joint speed bounds [rad/s]."""
+    margins: dict[str, NDArray[np.float64]]
+    """``{"15", "16", "17"}``: (K,) margins ``lhs - rhs`` (each in its own unit)."""
+    relative: dict[str, NDArray[np.float64]]
+    """``{"15", "16", "17"}``: (K,) relative margins ``(lhs - rhs) / rhs``."""
+    l_d: NDArray[np.float64]
+    """(K,) l_d at each V_m [N m]."""
+    V_m_nominal: float
+    """The V_m of the bounds (the trajectory's) [rad/s]."""
+    units: dict[str, str] = field(default_factory=dict)
+    """Unit of each inequality's margin."""
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain dict (lists) for JSON."""
+        return {"V_m": self.V_m.tolist(), "margins": {k: v.tolist() for k, v in self.margins.items()},
+                "relative": {k: v.tolist() for k, v in self.relative.items()}, "l_d": self.l_d.tolist(),
+                "V_m_nominal": self.V_m_nominal, "units": dict(self.units)}
+
+
+def margins_against_speed(gains: Gains, bounds: Bounds, engine: BoundsEngine, V_m: ArrayLike, *,
+                          samples: int = 2**13) -> MarginCurve:
+    """The margins of (15)-(17) at each joint speed bound of ``V_m`` (alpha kept).
+
+    The same scaling as :func:`envelope`: mu exactly proportional to V_m, l_d recomputed
+    at each V_m by ``engine``. Plotted by :func:`delta_ctrl.plotting.plot_margins`.
+
+    Parameters
+    ----------
+    gains : Gains
+    bounds : Bounds
+        The bounds at the nominal trajectory (mu, V_m, alpha, l_d needed).
+    engine : BoundsEngine
+        The engine that computed them.
+    V_m : array_like, shape (K,)
+        Joint speed bounds [rad/s], > 0.
+    samples : int
+        Sobol samples of each l_d(V_m) evaluation (then refined).
+
+    Returns
+    -------
+    MarginCurve
+    """
+    grid = np.asarray(V_m, dtype=float).reshape(-1)
+    if grid.size == 0 or not np.all(np.isfinite(grid) & (grid > 0)):
+        raise ConfigError("the V_m grid must be a non-empty array of finite values > 0")
+    base = bounds.values()
+    l_d = _l_d_at_speed(bounds, engine, samples)
+    rows = [inequalities(gains, {**at_speed(base, V), "l_d": l_d(float(V))}) for V in grid]
+    ids = ("15", "16", "17")
+    return MarginCurve(
+        V_m=grid,
+        margins={k: np.array([r[j].margin for r in rows]) for j, k in enumerate(ids)},
+        relative={k: np.array([r[j].relative_margin for r in rows]) for j, k in enumerate(ids)},
+        l_d=np.array([l_d(float(V)) for V in grid]),
+        V_m_nominal=float(base["V_m"]),
+        units={k: rows[0][j].unit for j, k in enumerate(ids)},
+    )
+
+
 def envelope(gains: Gains, bounds: Bounds, engine: BoundsEngine, *, qd_d: ArrayLike, qdd_d: ArrayLike,
              rtol: float = 1e-3, samples: int = 2**13) -> Envelope:
     """The largest V_m and acceleration scaling under which ``gains`` still certify.
@@ -341,16 +434,10 @@ def envelope(gains: Gains, bounds: Bounds, engine: BoundsEngine, *, qd_d: ArrayL
     alpha with s along the paper's profiles); the bisection brackets the boundary.
     """
     base = bounds.values()
-    V0, mu0 = base["V_m"], base["mu"]
+    V0 = base["V_m"]
     qd = np.asarray(qd_d, dtype=float)
     qdd = np.asarray(qdd_d, dtype=float)
-    cache: dict[float, float] = {}
-
-    def l_d(V: float) -> float:
-        if V not in cache:
-            cache[V] = engine.compute(["l_d"], samples, V_m=V, show_progress=False, starts=1,
-                                      extra_starts={"l_d": [bounds.l_d.argmax]})["l_d"].value
-        return cache[V]
+    l_d = _l_d_at_speed(bounds, engine, samples)
 
     def first_failure(vals: dict[str, float], need_l_d: Callable[[], float]) -> str | None:
         fast = inequalities(gains, {**vals, "l_d": 0.0})
@@ -363,7 +450,7 @@ def envelope(gains: Gains, bounds: Bounds, engine: BoundsEngine, *, qd_d: ArrayL
         return None if full[0].holds else "15"
 
     def at_V(V: float, alpha: float) -> dict[str, float]:
-        return {**base, "V_m": V, "mu": mu0 * V / V0, "alpha": alpha}
+        return {**at_speed(base, V), "alpha": alpha}
 
     limit_V = {"id": ""}
 
@@ -414,6 +501,7 @@ def certify_trajectory(
     with_envelope: bool = False,
     show_progress: bool | None = None,
     seed: int = 0,
+    engine: BoundsEngine | None = None,
 ) -> Certificate:
     """Compute the bounds for a trajectory and certify ``gains``; optionally synthesise and envelope.
 
@@ -442,8 +530,12 @@ def certify_trajectory(
         Progress on stderr (default: when it is a terminal).
     seed : int
         Sobol scrambling seed.
+    engine : BoundsEngine, optional
+        A prepared engine for the same model, workspace and mismatch (its compiled
+        functions and caches are reused, e.g. across the two cases of a report); then
+        ``workspace`` and ``mismatch`` are the engine's.
     """
-    engine = BoundsEngine(model, workspace, mismatch)
+    engine = engine if engine is not None else BoundsEngine(model, workspace, mismatch)
     bounds = compute_bounds(model, qd_d=qd_d, qdd_d=qdd_d, t=t, lam=gains.lam, samples=samples,
                             engine=engine, show_progress=show_progress, seed=seed)
     cert = certify(gains, bounds, case=case, trajectory=trajectory_info)

@@ -1,7 +1,7 @@
 """Figures of the workbench, in one matplotlib style.
 
 Organisation: the style helpers first (:func:`style`, :func:`new_figure`,
-:func:`limit_line`, :func:`save_figure`), then one function per figure. Analysis modules
+:func:`limit_line`, :func:`save_figure`, :func:`figure_svg`), then one function per figure. Analysis modules
 never import matplotlib; their result objects' ``.plot()`` delegates here.
 
 Figures
@@ -14,12 +14,14 @@ Figures
 - :func:`plot_simulation`: both of the above in one figure (``SimResult.plot``).
 - :func:`plot_paths_3d`: desired and actual plate paths in 3D (Fig. 2).
 - :func:`plot_gain_curves`: the nonlinear gains K_p(q~) of (13) and K_d(q~dot) of (14).
+- :func:`plot_margins`: the margins of the theorem's conditions (15)-(17) against the
+  joint speed bound V_m (the certificate's envelope), one curve per case.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -39,12 +41,14 @@ __all__ = [
     "new_figure",
     "limit_line",
     "save_figure",
+    "figure_svg",
     "plot_trajectories",
     "plot_tracking_errors",
     "plot_torques",
     "plot_simulation",
     "plot_paths_3d",
     "plot_gain_curves",
+    "plot_margins",
 ]
 
 #: The rcParams every figure of the package uses.
@@ -101,6 +105,34 @@ def save_figure(fig: Any, path: str | Path) -> Path:
     fmt = target.suffix.lstrip(".") or "png"
     with style():
         return atomic_write(target, lambda fh: fig.savefig(fh, format=fmt), binary=True)
+
+
+def figure_svg(fig: Any, *, close: bool = True) -> str:
+    """The figure as an SVG element (text, no XML prolog), for inlining in HTML.
+
+    Text stays text (``svg.fonttype = "none"``): the file is small, and the labels can be
+    searched in the HTML and in a PDF rendered from it.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+    close : bool
+        Close the figure afterwards (default), freeing its memory.
+
+    Returns
+    -------
+    str
+        ``<svg ...>...</svg>``.
+    """
+    import io  # noqa: PLC0415
+
+    buf = io.StringIO()
+    with style(), plt.rc_context({"svg.fonttype": "none"}):
+        fig.savefig(buf, format="svg")
+    if close:
+        plt.close(fig)
+    text = buf.getvalue()
+    return text[text.index("<svg"):]
 
 
 def plot_trajectories(trajectories: Sequence[Any], *, title: str | None = None) -> Any:
@@ -255,4 +287,45 @@ def plot_gain_curves(gains: Any, *, e_max: float = 2.0, ed_max: float = 4.0) -> 
         axes[0, 0].set_xlabel("q̃ [rad]")
         axes[0, 1].set_xlabel("q̃̇ [rad/s]")
         fig.suptitle("Nonlinear gains (13)-(14): they grow as the error shrinks when alpha < 1")
+    return fig
+
+
+def plot_margins(curves: Mapping[str, Any], *, title: str | None = None) -> Any:
+    """The margins lhs - rhs of (15), (16), (17) against V_m, one curve per case.
+
+    A condition holds where its margin is above zero; the marker on each curve is the
+    V_m of that case's trajectory, so the envelope (the largest certified V_m) is where
+    the lowest curve crosses zero.
+
+    Parameters
+    ----------
+    curves : mapping of str to MarginCurve
+        Label (e.g. ``"case 1"``) to :class:`~delta_ctrl.certificate.MarginCurve`.
+    title : str, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    import numpy as np  # noqa: PLC0415
+
+    fig, axes = new_figure(3, 1, row_height=1.9)
+    with style():
+        for k, (label, curve) in enumerate(curves.items()):
+            col = f"C{k}"
+            for ax, ineq in zip(axes[:, 0], ("15", "16", "17")):
+                m = curve.margins[ineq]
+                ax.plot(curve.V_m, m, color=col, label=label)
+                ax.plot([curve.V_m_nominal], [np.interp(curve.V_m_nominal, curve.V_m, m)], "o", color=col,
+                        ms=4, label=f"{label}: trajectory's V_m = {curve.V_m_nominal:.3g} rad/s")
+                ax.set_ylabel(f"margin ({ineq})\n[{curve.units.get(ineq, '')}]")
+        for ax in axes[:, 0]:
+            ax.axhline(0.0, color="0.2", lw=0.9)
+            lo, hi = ax.get_ylim()
+            if lo < 0.0:
+                ax.axhspan(lo, 0.0, color="#d62728", alpha=0.06)
+            ax.set_ylim(lo, hi)
+        fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="outside lower center", ncol=2)
+        axes[-1, 0].set_xlabel("joint speed bound V_m [rad/s]")
+        fig.suptitle(title or "Certificate margins lhs - rhs of (15)-(17) against V_m (fails below 0)")
     return fig

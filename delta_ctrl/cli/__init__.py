@@ -19,7 +19,7 @@ from ..errors import DeltaCtrlError
 __all__ = ["main", "build_parser", "COMMANDS"]
 
 #: Subcommand modules, in the order ``--help`` lists them.
-COMMANDS: tuple[str, ...] = ("model", "bounds", "certify", "trajectory", "compare")
+COMMANDS: tuple[str, ...] = ("model", "bounds", "certify", "trajectory", "compare", "report")
 
 EXIT_OK, EXIT_NEGATIVE, EXIT_BAD_INPUT = 0, 1, 2
 

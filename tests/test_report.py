@@ -1,0 +1,184 @@
+"""Tests of delta_ctrl.report and ``delta-ctrl report``: the report end to end, atomic writing."""
+
+from __future__ import annotations
+
+import io
+import re
+from pathlib import Path
+
+import numpy as np
+import pypdf
+import pytest
+
+from delta_ctrl.certificate import at_speed
+from delta_ctrl.cli import main
+from delta_ctrl.errors import ConfigError
+from delta_ctrl.params import PAPER_ROBOT_FILE
+from delta_ctrl.report import FORMATS, SECTIONS, ReportSettings, parse_formats, write_report
+
+#: Figures the report inlines: margins, 2 x trajectories, 2 x (3D path, errors, torques), gain curves.
+N_FIGURES = 1 + 2 + 2 * 3 + 1
+
+
+@pytest.fixture(scope="module")
+def quick_report(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """``delta-ctrl report --quick`` run once; the report directory."""
+    out = tmp_path_factory.mktemp("report") / "latest"
+    assert main(["report", "--quick", "--out", str(out)]) == 0
+    return out
+
+
+def _snapshot(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+def _section_html(text: str, anchor: str) -> str:
+    start = text.index(f'<h2 id="{anchor}">')
+    end = text.find("<section>", start)
+    return text[start:end if end >= 0 else len(text)]
+
+
+def test_writes_both_files_and_nothing_else(quick_report: Path) -> None:
+    assert sorted(p.name for p in quick_report.iterdir()) == sorted(FORMATS.values())
+    assert not [p for p in quick_report.parent.iterdir() if p.name.startswith(".")], "temporary entries left"
+
+
+def test_html_has_every_section_and_its_figures_inline(quick_report: Path) -> None:
+    text = (quick_report / "report.html").read_text(encoding="utf-8")
+    for anchor, heading in SECTIONS:
+        assert f'<h2 id="{anchor}">' in text and heading.replace("'", "&#x27;") in text, heading
+    assert text.count("<svg") == N_FIGURES
+    assert text.count("<figure") == N_FIGURES
+    # self-contained: no external images, style sheets or scripts
+    assert not re.search(r"<img|<link|<script|src=", text)
+    for anchor, figures in (("synthesis", 1), ("trajectories", 2), ("figures", 7)):
+        assert _section_html(text, anchor).count("<svg") == figures, anchor
+    # the figures' labels are text (searchable), not glyph paths
+    assert "V_m [rad/s]" in _section_html(text, "synthesis")
+    # the verdicts and the paper's printed values are there
+    assert "NOT CERTIFIED" in text or "CERTIFIED" in text
+    assert "6.0481e-04" in _section_html(text, "comparison")  # Table 2, NPD, RMSE
+    assert "1.5643e-03" in _section_html(text, "comparison")  # Table 3, NPD, RMSE
+    prov = _section_html(text, "provenance")
+    assert re.search(r"<code>[0-9a-f]{64}</code>", prov)
+    for role in ("robot", "gains", "plant (lab)", "mismatch", "case 1", "case 2"):
+        assert f"<td class=\"\">{role}</td>" in prov, role
+
+
+def test_pdf_opens_has_pages_and_every_heading(quick_report: Path) -> None:
+    reader = pypdf.PdfReader(io.BytesIO((quick_report / "report.pdf").read_bytes()))
+    assert len(reader.pages) >= 8
+    text = " ".join(" ".join(page.extract_text().split()) for page in reader.pages)
+    for k, (_, heading) in enumerate(SECTIONS, start=1):
+        assert f"{k}. {heading}" in text, heading
+    assert "Figure 10." in text
+
+
+def test_failing_runs_leave_the_previous_report(quick_report: Path, tmp_path: Path) -> None:
+    before = _snapshot(quick_report)
+    bad_robot = tmp_path / "robot.toml"
+    bad_robot.write_text(PAPER_ROBOT_FILE.read_text(encoding="utf-8").replace("gravity = 9.81", "gravity = -1"))
+    assert main(["report", "--quick", "--robot", str(bad_robot), "--out", str(quick_report)]) == 2
+    # a robot that cannot reach the paper's path fails in the middle of the computation
+    short = tmp_path / "short.toml"
+    short.write_text(PAPER_ROBOT_FILE.read_text(encoding="utf-8").replace(
+        "forearm_length = 0.380", "forearm_length = 0.250"))
+    assert main(["report", "--quick", "--robot", str(short), "--out", str(quick_report)]) == 2
+    assert _snapshot(quick_report) == before
+    assert not [p for p in quick_report.parent.iterdir() if p.name.startswith(".")]
+
+
+def test_unreachable_output_is_refused_before_computing(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    assert main(["report", "--quick", "--out", str(blocker / "latest")]) == 2
+    assert main(["report", "--quick", "--out", str(tmp_path / "missing" / "latest")]) == 2
+    assert main(["report", "--quick", "--out", str(blocker)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("delta-ctrl report: error: cannot write") == 3
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+
+
+def test_failure_while_writing_leaves_the_previous_report(quick_report: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    before = _snapshot(quick_report)
+
+    class Stub:
+        def html(self) -> str:
+            return "<html><body>new</body></html>"
+
+    def broken(html_text: str) -> bytes:
+        raise ConfigError("cannot render the PDF: broken on purpose")
+
+    monkeypatch.setattr("delta_ctrl.report.render_pdf", broken)
+    with pytest.raises(ConfigError, match="on purpose"):
+        write_report(Stub(), quick_report)  # type: ignore[arg-type]
+    assert _snapshot(quick_report) == before
+    assert not [p for p in quick_report.parent.iterdir() if p.name.startswith(".")]
+
+
+def test_html_only_replaces_the_directory(tmp_path: Path) -> None:
+    class Stub:
+        def html(self) -> str:
+            return "<html><body>só html</body></html>"
+
+    out = tmp_path / "r"
+    out.mkdir()
+    (out / "report.pdf").write_bytes(b"old")
+    written = write_report(Stub(), out, "html")  # type: ignore[arg-type]
+    assert written == {"html": out / "report.html"}
+    assert sorted(p.name for p in out.iterdir()) == ["report.html"]
+    assert (out / "report.html").read_text(encoding="utf-8") == "<html><body>só html</body></html>"
+
+
+def test_parse_formats() -> None:
+    assert parse_formats("html,pdf") == ("html", "pdf")
+    assert parse_formats(" PDF , html,pdf") == ("pdf", "html")
+    assert parse_formats(["html"]) == ("html",)
+    with pytest.raises(ConfigError, match="'docx'"):
+        parse_formats("html,docx")
+    with pytest.raises(ConfigError, match="no format"):
+        parse_formats(",")
+
+
+def test_settings_are_validated() -> None:
+    quick = ReportSettings.quick_settings()
+    assert quick.quick and quick.samples < ReportSettings().samples
+    with pytest.raises(ConfigError, match="'samples'"):
+        ReportSettings(samples=0)
+    with pytest.raises(ConfigError, match="'margin_points'"):
+        ReportSettings(margin_points=1)
+
+
+def test_margin_curve_against_the_paper_formulas() -> None:
+    """(16) and (17) are affine in V_m through mu = mu0 V_m / V0; checked against the paper's lines."""
+    from delta_ctrl.certificate import inequalities  # noqa: PLC0415
+    from delta_ctrl.gains import Gains  # noqa: PLC0415
+
+    g = Gains.paper()
+    base = {"beta2": 0.011, "K_c": 0.0036, "K_G": 0.38, "mu": 0.03, "V_m": 8.0, "alpha": 180.0, "l_d": 0.5}
+    for V in (0.8, 4.0, 8.0, 12.0):
+        b = at_speed(base, V)
+        mu = 0.03 * V / 8.0
+        i15, i16, i17 = inequalities(g, b)
+        lam = g.lam
+        np.testing.assert_allclose(b["mu"], mu, rtol=1e-12, atol=0)
+        np.testing.assert_allclose(i16.margin, 2 * lam * g.kp_min - (2 * lam * mu + 2 * lam**2 * mu + lam * g.kd_max),
+                                   rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(i17.margin, 2 * g.kd_min - (2 * lam * mu + 2 * mu + lam * g.kd_max),
+                                   rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(i15.rhs, 180.0 * 0.011 + 0.0036 * V**2 + lam * 0.011 * V + 0.38 + 0.5,
+                                   rtol=1e-12, atol=0)
+
+
+def test_plot_margins_draws_three_conditions() -> None:
+    from delta_ctrl.certificate import MarginCurve  # noqa: PLC0415
+    from delta_ctrl.plotting import figure_svg, plot_margins  # noqa: PLC0415
+
+    V = np.linspace(1.0, 10.0, 4)
+    curve = MarginCurve(V, {k: V - 5.0 for k in ("15", "16", "17")}, {k: V for k in ("15", "16", "17")},
+                        0.5 * V, 6.0, {"15": "N m", "16": "N m/(rad s)", "17": "N m s/rad"})
+    fig = plot_margins({"case 1": curve})
+    assert len(fig.axes) == 3
+    svg = figure_svg(fig)
+    assert svg.startswith("<svg") and svg.rstrip().endswith("</svg>")
+    assert "margin (15)" in svg

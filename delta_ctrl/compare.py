@@ -216,18 +216,21 @@ class Comparison:
             i = imp[other]
             lines.append(f"NPD+SMC improves the RMSE over {LAW_TITLES[other]}: ours {i['ours']:+.1f} %, "
                          f"paper {i['paper_quoted']:.0f} % (its table gives {i['paper_tables']:.1f} %)")
+        lines.append(self.ranking_line())
+        if self.ties():
+            lines.append("(~: the ensemble means differ by less than two standard errors)")
+        return "\n".join(lines)
+
+    def ranking_line(self) -> str:
+        """Our ranking (``~`` between ties) beside the paper's, and whether the paper's holds."""
         ours, paper = self.ranking()
         ties = set(self.ties())
         ranked = LAW_TITLES[ours[0]]
         for a, b in zip(ours, ours[1:]):
             ranked += (" ~ " if (a, b) in ties else " < ") + LAW_TITLES[b]
-        holds = self.paper_ranking_holds()
-        verdict = {True: "holds", False: "does not hold", None: "is not resolved (a tie)"}[holds]
-        lines.append(f"ranking, best first: ours {ranked}; paper " + " < ".join(LAW_TITLES[x] for x in paper)
-                     + f": the paper's ranking {verdict}")
-        if ties:
-            lines.append("(~: the ensemble means differ by less than two standard errors)")
-        return "\n".join(lines)
+        verdict = {True: "holds", False: "does not hold", None: "is not resolved (a tie)"}[self.paper_ranking_holds()]
+        return (f"ranking, best first: ours {ranked}; paper " + " < ".join(LAW_TITLES[x] for x in paper)
+                + f": the paper's ranking {verdict}")
 
 
 def compare(

@@ -487,12 +487,12 @@ def _summary(rep: DesignReport) -> str:
     rows = []
     for c, cs in rep.cases.items():
         imp = cs.comparison.improvements()
-        ours, paper = cs.comparison.ranking()
+        holds = cs.comparison.paper_ranking_holds()
         env = cs.certificate.envelope
         rows.append([f"case {c}", _Raw(_verdict(cs.certificate)),
                      f"{imp['npd']['ours']:+.1f} % (paper {imp['npd']['paper_quoted']:.0f} %)",
                      f"{imp['pd-smc']['ours']:+.1f} % (paper {imp['pd-smc']['paper_quoted']:.0f} %)",
-                     "holds" if ours == paper else "does not hold",
+                     {True: "holds", False: "does not hold", None: "not resolved (a tie)"}[holds],
                      _n(env.V_m_max) if env is not None else ""])
     quick = ('<p class="fail">Quick run (--quick): reduced sample counts and ensembles; '
              "not for design decisions.</p>") if rep.settings.quick else ""
@@ -685,10 +685,10 @@ def _comparison(rep: DesignReport) -> str:
             i = d["improvement"][other]
             notes.append(f"NPD+SMC improves the RMSE over {LAW_TITLES[other]}: ours {i['ours']:+.1f} %, the paper "
                          f"{PAPER_QUOTED_IMPROVEMENT[c][other]:.0f} % (its table gives {i['paper_tables']:.1f} %).")
-        r = d["ranking"]
-        notes.append("Ranking, best first: ours " + " < ".join(LAW_TITLES[x] for x in r["ours"]) + "; the paper's "
-                     + " < ".join(LAW_TITLES[x] for x in r["paper"]) + ": the paper's ranking "
-                     + ("holds." if r["paper_ranking_holds"] else "does not hold."))
+        line = cs.comparison.ranking_line()
+        notes.append(line[0].upper() + line[1:] + "."
+                     + (" (~: the ensemble means differ by less than two standard errors.)" if d["ranking"]["ties"]
+                        else ""))
         out.append("<ul>" + "".join(f"<li>{_e(n)}</li>" for n in notes) + "</ul>")
     return "".join(out)
 

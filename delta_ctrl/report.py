@@ -615,8 +615,9 @@ def _synthesis(rep: DesignReport, fig: _Figures) -> str:
                 out.append("<p>Synthesised gains with the same bounds:</p>" + _verdict(cs.synthesised))
         if env is not None:
             out.append("<ul>"
-                       f"<li>largest V_m: {_n(env.V_m_max)} rad/s (limited by ({_e(env.V_m_limit)}); the "
-                       f"trajectory's V_m is {_n(cert.bounds.V_m.value)} rad/s)</li>"
+                       f"<li>largest V_m: {_n(env.V_m_max)} rad/s (limited by ({_e(env.V_m_limit)})"
+                       + ("; no V_m certifies these gains with this trajectory's alpha" if env.V_m_max == 0 else "")
+                       + f"; the trajectory's V_m is {_n(cert.bounds.V_m.value)} rad/s)</li>"
                        f"<li>largest acceleration scaling: {_n(env.accel_scale_max)} x the trajectory's "
                        f"(limited by ({_e(env.accel_scale_limit)}))</li>"
                        + "".join(f"<li class=\"note\">{_e(n)}</li>" for n in env.notes) + "</ul>")

@@ -58,6 +58,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Build and write the report; print where it went and the wall time; exit status 0."""
     t0 = time.perf_counter()
+    if args.out == DEFAULT_OUT:
+        DEFAULT_OUT.parent.mkdir(exist_ok=True)  # reports/ beside the working directory
     check_directory_target(args.out)  # fail before the computation, not after
     settings = ReportSettings.quick_settings() if args.quick else ReportSettings()
     if args.samples is not None:

@@ -58,7 +58,7 @@ from .certificate import (
     certify_trajectory,
     margins_against_speed,
 )
-from .compare import DEFAULT_ENSEMBLE, PAPER_QUOTED_IMPROVEMENT, PAPER_TABLES, RMSE_FIELDS, Comparison, compare
+from .compare import DEFAULT_ENSEMBLE, PAPER_QUOTED_IMPROVEMENT, RMSE_FIELDS, Comparison, compare
 from .controllers import LAW_TITLES, LAWS
 from .errors import ConfigError
 from .fileio import atomic_directory, atomic_write, check_directory_target
@@ -86,6 +86,7 @@ __all__ = [
     "write_report",
     "parse_formats",
     "terminal_progress",
+    "sha256_file",
 ]
 
 #: The sections of the report: (anchor, heading), in order.
@@ -780,18 +781,23 @@ def render_pdf(html_text: str) -> bytes:
         If WeasyPrint (or its system libraries, Pango) cannot be loaded.
     """
     import logging  # noqa: PLC0415
+    import warnings  # noqa: PLC0415
 
-    try:
-        from weasyprint import HTML  # noqa: PLC0415
-    except (ImportError, OSError) as exc:  # OSError: Pango missing
-        raise ConfigError(f"cannot render the PDF: WeasyPrint is not usable ({exc})") from None
-    log = logging.getLogger("weasyprint")
-    level = log.level
-    log.setLevel(logging.ERROR)
-    try:
-        return HTML(string=html_text).write_pdf()
-    finally:
-        log.setLevel(level)
+    with warnings.catch_warnings():
+        # WeasyPrint's notice that a future version will need the system's HarfBuzz-Subset
+        # (it subsets fonts with fontTools meanwhile): nothing the user of a report can act on.
+        warnings.filterwarnings("ignore", message=".*HarfBuzz-Subset", category=DeprecationWarning)
+        try:
+            from weasyprint import HTML  # noqa: PLC0415
+        except (ImportError, OSError) as exc:  # OSError: Pango missing
+            raise ConfigError(f"cannot render the PDF: WeasyPrint is not usable ({exc})") from None
+        log = logging.getLogger("weasyprint")
+        level = log.level
+        log.setLevel(logging.ERROR)
+        try:
+            return HTML(string=html_text).write_pdf()
+        finally:
+            log.setLevel(level)
 
 
 def parse_formats(formats: str | Iterable[str]) -> tuple[str, ...]:

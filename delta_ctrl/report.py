@@ -593,7 +593,8 @@ def _certificate(rep: DesignReport) -> str:
         out.append(f"<h3>Case {c}</h3>")
         out.append(f"<p>Trajectory: law '{_e(t.get('law', ''))}', {t.get('duration', float('nan')):.4g} s; peak "
                    f"speed {t.get('speed', float('nan')):.4g} m/s, acceleration {t.get('accel_norm', float('nan')):.4g} "
-                   f"m/s^2, joint speed {t.get('joint_speed', float('nan')):.4g} rad/s.</p>")
+                   f"m/s^2, largest joint speed |qd_d,i| {t.get('joint_speed', float('nan')):.4g} rad/s (V_m comes from the "
+                   "peak norm ||qd_d||, see the bounds).</p>")
         out.append(_inequality_table(cs.certificate))
         out.append(_verdict(cs.certificate))
     return "".join(out)

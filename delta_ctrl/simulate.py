@@ -16,9 +16,9 @@ The step is one CasADi SX function of (state, reference, parameters), the parame
 being the gains, phi and a one-hot selection of the law, so that one compiled function
 serves every controller and gain set. Runs are evaluated by a ``mapaccum`` of the step
 over chunks of samples, generated as C and compiled with gcc (cached on disk): no Python per step.
-After each chunk the states are checked; NaN, inf or a configuration that leaves the
-robot's workspace raises :class:`~delta_ctrl.errors.SimulationError` with the time and
-the state. Many runs at once (:meth:`Simulator.run_many`) map the chunk functions over
+After each chunk the states are checked; NaN, inf, a configuration that leaves the
+robot's workspace (unreachable or near a singularity) or a joint a quarter turn off its
+reference raises :class:`~delta_ctrl.errors.SimulationError` with the time and the state. Many runs at once (:meth:`Simulator.run_many`) map the chunk functions over
 the runs on two threads.
 
 The number of RK4 sub-steps, :data:`DEFAULT_SUBSTEPS`, comes from the convergence study
@@ -71,6 +71,10 @@ DEFAULT_SUBSTEPS = 1
 #: Samples per call of the compiled chunk functions: long chunks for the bulk of a run,
 #: short ones for its end (so at most CHUNKS[-1] - 1 samples are computed in vain).
 CHUNKS: tuple[int, int] = (256, 16)
+
+#: A joint error |q_d - q| above this [rad] (a quarter turn) counts as divergence: the
+#: kinematics are periodic in q, so a run spinning away would otherwise stay "valid".
+MAX_JOINT_ERROR = np.pi / 2
 
 #: (law, switch) pairs the compiled step can select at run time.
 _COMBOS: tuple[tuple[str, str], ...] = tuple(
@@ -474,7 +478,7 @@ class Simulator:
             torques[:, start:stop] = T.T.reshape(m, K, 3)
             xs[:, start:stop] = X.T.reshape(m, K, 3)
             valid = min(K, n - start)  # samples of this chunk inside the reference
-            self._check(states[:, start: start + valid], D.T.reshape(m, K, 5)[:, :valid], ref, start)
+            self._check(states, D.T.reshape(m, K, 5)[:, :valid], ref, start, specs)
             Z0 = Zc[:, -1].copy()
         return [
             SimResult(
@@ -495,26 +499,38 @@ class Simulator:
             self._many[(size, m)] = fn
         return fn
 
-    def _check(self, block: NDArray[np.float64], cond: NDArray[np.float64], ref: Reference, first: int) -> None:
-        """Raise SimulationError at the first bad state of ``block`` (runs x samples x state).
+    def _check(self, states: NDArray[np.float64], cond: NDArray[np.float64], ref: Reference,
+               first: int, specs: Sequence[ControllerSpec]) -> None:
+        """Raise SimulationError at the first bad state of ``states[:, first:first + n]``.
 
-        ``cond`` holds the conditioning (disc, kappa_A, kappa_B) of each state's q,
-        computed inside the compiled step.
+        ``cond`` (runs x n x 5) holds the conditioning (disc, kappa_A, kappa_B) of those
+        states' q, computed inside the compiled step. The message names the run, its
+        controller, the time, what is wrong and the last finite state before it.
         """
-        for k in range(block.shape[0]):
-            bad = ~np.all(np.isfinite(block[k, :, 0:6]), axis=1)
-            if bad.any():
-                found: tuple[int, str] | None = (int(np.argmax(bad)), "the state is not finite")
-            else:
-                c = cond[k]
-                found = self.model.conditioning_problem(block[k, :, 0:3], c[:, 0], c[:, 1], c[:, 2:].T)
+        n = cond.shape[1]
+        for k in range(states.shape[0]):
+            block = states[k, first:first + n]
+            finite = np.all(np.isfinite(block[:, 0:6]), axis=1)
+            with np.errstate(invalid="ignore"):
+                off = finite & (np.abs(ref.q[first:first + n] - block[:, 0:3]).max(axis=1) > MAX_JOINT_ERROR)
+            problems = []  # (index, reason); the earliest is reported, the first listed on a tie
+            if not finite.all():
+                problems.append((int(np.argmin(finite)), "the state is not finite"))
+            if off.any():
+                problems.append((int(np.argmax(off)), f"a joint is more than {MAX_JOINT_ERROR:.4g} rad off its reference"))
+            c = cond[k]
+            found = self.model.conditioning_problem(block[:, 0:3], c[:, 0], c[:, 1], c[:, 2:].T)
             if found:
-                i, why = found
+                problems.append(found)
+            if problems:
+                i, why = min(problems, key=lambda p: p[0])
                 t = ref.t[0] + (first + i) * self.dt
-                s = block[k, i]
-                run = f" (run {k})" if block.shape[0] > 1 else ""
+                j = first + i - (0 if finite[i] or first + i == 0 else 1)  # the last finite state
+                s = states[k, j]
+                which = f" at t = {ref.t[0] + j * self.dt:.4f} s" if j != first + i else ""
+                run = f" (run {k}, {specs[k].title})" if states.shape[0] > 1 else f" ({specs[k].title})"
                 raise SimulationError(
-                    f"simulation diverged{run} at t = {t:.4f} s: {why}; "
+                    f"simulation diverged{run} at t = {t:.4f} s: {why}; state{which}: "
                     f"q = ({', '.join(f'{v:.4g}' for v in s[0:3])}) rad, "
                     f"qd = ({', '.join(f'{v:.4g}' for v in s[3:6])}) rad/s"
                 )

@@ -77,8 +77,10 @@ def test_diverging_gain_raises_with_the_time(model: DeltaModel) -> None:
     # K_d = 60 N m s/rad at T = 1 ms: K_d T / lambda_min(M) ~ 12 > 2, unstable sampled loop.
     ref = Reference.hold(model, [0.0, 0.0, -0.40], 0.5)
     stiff = PAPER.replace(kd0=60.0, kd_min=60.0, kd_max=60.0)
-    with pytest.raises(SimulationError, match=r"diverged at t = 0\.0\d\d\d s: .*q = \(.*\) rad, qd = "):
+    with pytest.raises(SimulationError, match=r"diverged \(PD\+SMC\) at t = 0\.0\d\d\d s: .*q = \(.*\) rad, qd = ") as exc:
         Simulator(model, NOMINAL).run(ref, stiff, ControllerSpec("pd-smc"))
+    # caught while the state is still finite: a joint a quarter turn off, or the workspace left
+    assert "nan" not in str(exc.value)
 
 
 def test_run_many_equals_single_runs(model: DeltaModel, ref: Reference) -> None:

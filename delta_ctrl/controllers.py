@@ -105,8 +105,7 @@ class ControllerSpec:
 
 def parameter_vector(gains: Gains, boundary_layer: float = DEFAULT_BOUNDARY_LAYER) -> NDArray[np.float64]:
     """The gains and phi as the vector p of the CasADi laws, in :data:`PARAMETER_NAMES` order."""
-    d = gains.as_dict()
-    return np.array([d[k] for k in PARAMETER_NAMES[:-1]] + [float(boundary_layer)])
+    return np.array([getattr(gains, k) for k in PARAMETER_NAMES[:-1]] + [float(boundary_layer)])
 
 
 def _p(p: Expr, name: str) -> Expr:

@@ -21,6 +21,21 @@ from numpy.typing import NDArray
 __all__ = ["evaluate_dense", "compile_functions", "cache_dir", "compiler"]
 
 
+class _Signature:
+    """What :func:`evaluate_dense` needs to know of a Function, looked up once."""
+
+    def __init__(self, fn: ca.Function) -> None:
+        self.fn = fn  # keeps the Function alive while it is cached by id
+        self.nnz_in = [fn.nnz_in(i) for i in range(fn.n_in())]
+        for i in range(fn.n_out()):
+            if not fn.sparsity_out(i).is_dense():
+                raise ValueError(f"output {i} of {fn.name()} is sparse")
+        self.out_shapes = [(fn.size2_out(i), fn.size1_out(i)) for i in range(fn.n_out())]
+
+
+_SIGNATURES: dict[int, _Signature] = {}
+
+
 def evaluate_dense(fn: ca.Function, arrays: list[NDArray[np.float64]]) -> list[NDArray[np.float64]]:
     """Evaluate ``fn`` through raw buffers (no DM copies).
 
@@ -38,19 +53,18 @@ def evaluate_dense(fn: ca.Function, arrays: list[NDArray[np.float64]]) -> list[N
     list of ndarray
         Output i as a ``rows x cols`` array (a transposed view of C-ordered storage).
     """
+    sig = _SIGNATURES.get(id(fn))
+    if sig is None or sig.fn is not fn:
+        sig = _SIGNATURES[id(fn)] = _Signature(fn)
     buf, run = fn.buffer()
     inputs = [np.ascontiguousarray(a, dtype=float) for a in arrays]
     for i, a in enumerate(inputs):
-        if a.size != fn.nnz_in(i):
-            raise ValueError(f"input {i} of {fn.name()} needs {fn.nnz_in(i)} numbers, got {a.size}")
+        if a.size != sig.nnz_in[i]:
+            raise ValueError(f"input {i} of {fn.name()} needs {sig.nnz_in[i]} numbers, got {a.size}")
         buf.set_arg(i, memoryview(a))
-    outs = []
-    for i in range(fn.n_out()):
-        if not fn.sparsity_out(i).is_dense():
-            raise ValueError(f"output {i} of {fn.name()} is sparse")
-        o = np.empty((fn.size2_out(i), fn.size1_out(i)))
+    outs = [np.empty(shape) for shape in sig.out_shapes]
+    for i, o in enumerate(outs):
         buf.set_res(i, memoryview(o))
-        outs.append(o)
     run()
     return [o.T for o in outs]
 

@@ -16,7 +16,7 @@ The step is one CasADi SX function of (state, reference, parameters), the parame
 being the gains, phi and a one-hot selection of the law, so that one compiled function
 serves every controller and gain set. Runs are evaluated by a ``mapaccum`` of the step
 over chunks of samples, generated as C and compiled with gcc (cached on disk): no Python per step.
-After each chunk the states are checked; NaN, inf, a configuration that leaves the
+After the run the states are checked; NaN, inf, a configuration that leaves the
 robot's workspace (unreachable or near a singularity) or a joint a quarter turn off its
 reference raises :class:`~delta_ctrl.errors.SimulationError` with the time and the state. Many runs at once (:meth:`Simulator.run_many`) map the chunk functions over
 the runs on two threads.
@@ -268,7 +268,7 @@ class Simulator:
         key = (model.params, plant, self.dt, self.substeps, self.jit)
         if key not in _CHUNK_CACHE:
             _CHUNK_CACHE[key] = self._build()
-        self.step_function, *chunks = _CHUNK_CACHE[key]
+        self._encoder, self.step_function, *chunks = _CHUNK_CACHE[key]
         self.chunk_functions: dict[int, ca.Function] = dict(zip(CHUNKS, chunks))
         self._many: dict[tuple[int, int], ca.Function] = {}
 
@@ -319,7 +319,8 @@ class Simulator:
                        ca.vertcat(disc, kappa_a, kappa_b)])
         step = ca.Function("closed_loop_step", [z, r, p], outs, ["z", "r", "p"], ["z_next", "tau", "x", "cond"])
 
-        functions = [step]
+        q_s, o_s = ca.SX.sym("q", 3), ca.SX.sym("offset", 3)
+        functions = [ca.Function("encoder", [q_s, o_s], [plant.measure(q_s, o_s)]), step]
         for size in CHUNKS:
             zs = ca.MX.sym("z0", _N_STATE)
             rs = ca.MX.sym("R", _N_REF, size)
@@ -347,8 +348,8 @@ class Simulator:
     def initial_state(self, reference: Reference, encoder_offset: ArrayLike | None = None) -> NDArray[np.float64]:
         """Start on the reference (at rest, or moving as it does), the motors off before t = 0."""
         q0, qd0 = reference.q[0], reference.qd[0]
-        offset = ca.DM(np.zeros(3) if encoder_offset is None else np.asarray(encoder_offset, dtype=float))
-        qm0 = np.asarray(ca.DM(self.plant.measure(ca.DM(q0), offset)).full()).ravel()
+        offset = np.zeros(3) if encoder_offset is None else np.asarray(encoder_offset, dtype=float)
+        qm0 = evaluate_dense(self._encoder, [q0, offset])[0].ravel()
         return np.concatenate([q0, qd0, qm0, qd0, np.zeros(3)])
 
     def encoder_offsets(self, n: int, seed: int = 0) -> NDArray[np.float64]:
@@ -468,6 +469,7 @@ class Simulator:
         states = np.empty((m, total + 1, _N_STATE))
         torques = np.empty((m, total, 3))
         xs = np.empty((m, total, 3))
+        cond = np.empty((m, total, 5))
         states[:, 0] = Z0
         for start, stop in _segments(n):
             K = stop - start
@@ -477,9 +479,10 @@ class Simulator:
             states[:, start + 1: stop + 1] = Zc
             torques[:, start:stop] = T.T.reshape(m, K, 3)
             xs[:, start:stop] = X.T.reshape(m, K, 3)
-            valid = min(K, n - start)  # samples of this chunk inside the reference
-            self._check(states, D.T.reshape(m, K, 5)[:, :valid], ref, start, specs)
+            cond[:, start:stop] = D.T.reshape(m, K, 5)
             Z0 = Zc[:, -1].copy()
+        # one check of the whole run: a diverging run computes NaN to the end, harmlessly
+        self._check(states, cond[:, :n], ref, specs)
         return [
             SimResult(
                 t=ref.t.copy(), q=states[k, :n, 0:3].copy(), qd=states[k, :n, 3:6].copy(),
@@ -500,8 +503,8 @@ class Simulator:
         return fn
 
     def _check(self, states: NDArray[np.float64], cond: NDArray[np.float64], ref: Reference,
-               first: int, specs: Sequence[ControllerSpec]) -> None:
-        """Raise SimulationError at the first bad state of ``states[:, first:first + n]``.
+               specs: Sequence[ControllerSpec]) -> None:
+        """Raise SimulationError at the first bad state of ``states[:, :n]`` (runs x samples x state).
 
         ``cond`` (runs x n x 5) holds the conditioning (disc, kappa_A, kappa_B) of those
         states' q, computed inside the compiled step. The message names the run, its
@@ -509,10 +512,10 @@ class Simulator:
         """
         n = cond.shape[1]
         for k in range(states.shape[0]):
-            block = states[k, first:first + n]
+            block = states[k, :n]
             finite = np.all(np.isfinite(block[:, 0:6]), axis=1)
             with np.errstate(invalid="ignore"):
-                off = finite & (np.abs(ref.q[first:first + n] - block[:, 0:3]).max(axis=1) > MAX_JOINT_ERROR)
+                off = finite & (np.abs(ref.q - block[:, 0:3]).max(axis=1) > MAX_JOINT_ERROR)
             problems = []  # (index, reason); the earliest is reported, the first listed on a tie
             if not finite.all():
                 problems.append((int(np.argmin(finite)), "the state is not finite"))
@@ -524,13 +527,12 @@ class Simulator:
                 problems.append(found)
             if problems:
                 i, why = min(problems, key=lambda p: p[0])
-                t = ref.t[0] + (first + i) * self.dt
-                j = first + i - (0 if finite[i] or first + i == 0 else 1)  # the last finite state
+                j = i if finite[i] or i == 0 else i - 1  # the last finite state
                 s = states[k, j]
-                which = f" at t = {ref.t[0] + j * self.dt:.4f} s" if j != first + i else ""
+                which = f" at t = {ref.t[j]:.4f} s" if j != i else ""
                 run = f" (run {k}, {specs[k].title})" if states.shape[0] > 1 else f" ({specs[k].title})"
                 raise SimulationError(
-                    f"simulation diverged{run} at t = {t:.4f} s: {why}; state{which}: "
+                    f"simulation diverged{run} at t = {ref.t[i]:.4f} s: {why}; state{which}: "
                     f"q = ({', '.join(f'{v:.4g}' for v in s[0:3])}) rad, "
                     f"qd = ({', '.join(f'{v:.4g}' for v in s[3:6])}) rad/s"
                 )

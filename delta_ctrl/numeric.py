@@ -69,6 +69,22 @@ def evaluate_dense(fn: ca.Function, arrays: list[NDArray[np.float64]]) -> list[N
     return [o.T for o in outs]
 
 
+def _cpu_signature() -> str:
+    """The machine and its CPU's feature flags: code built with -march=native runs only there."""
+    import platform
+
+    flags = ""
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith(("flags", "Features")):
+                    flags = line
+                    break
+    except OSError:
+        pass
+    return platform.machine() + "|" + platform.processor() + "|" + flags
+
+
 def cache_dir() -> Path:
     """Where compiled CasADi libraries are kept: ``$DELTA_CTRL_CACHE``, else ``~/.cache/delta_ctrl``.
 
@@ -96,7 +112,7 @@ def compile_functions(
     """Generate C code for ``functions``, compile it with gcc into one library, load it.
 
     The library is cached on disk (:func:`cache_dir`), keyed by the SHA-256 of the C
-    source, the compiler and the flags. Without a C compiler, or if compiling fails, the
+    source, the compiler, the flags, CasADi's version and the CPU (``-march=native``). Without a C compiler, or if compiling fails, the
     functions are returned as they are (CasADi's virtual machine) with a warning.
 
     Parameters
@@ -121,7 +137,7 @@ def compile_functions(
     for f in functions:
         gen.add(f)
     source = gen.dump()
-    key = hashlib.sha256("\0".join([source, cc, *flags, ca.__version__]).encode()).hexdigest()[:20]
+    key = hashlib.sha256("\0".join([source, cc, *flags, ca.__version__, _cpu_signature()]).encode()).hexdigest()[:20]
     folder = cache_dir()
     lib = folder / f"{name}_{key}.so"
     if not lib.exists():

@@ -314,11 +314,15 @@ class DeltaModel:
             parallel (det A ~ 0) or serial (det B ~ 0) singularity.
         """
         qa = self._vec3(q, "q")
-        disc, ka, kb = self.functions.conditioning(qa)
-        problem = self._q_problem(qa, float(disc), float(ka), np.asarray(kb).ravel())
+        problem = self._problem_at(qa)
         if problem:
             raise WorkspaceError(problem)
         return qa
+
+    def _problem_at(self, q: NDArray[np.float64]) -> str | None:
+        """What is wrong with configuration ``q`` (evaluating its conditioning), or None."""
+        disc, ka, kb = self.functions.conditioning(q)
+        return self._q_problem(q, float(disc), float(ka), np.asarray(kb).ravel())
 
     @staticmethod
     def _x_problem(x: NDArray[np.float64], ratio: NDArray[np.float64], side: float) -> str | None:
@@ -370,8 +374,7 @@ class DeltaModel:
         if problem:
             raise WorkspaceError(problem)
         q = _vec(self.functions.ik(xa))
-        disc, ka, kb = self.functions.conditioning(q)
-        problem = self._q_problem(q, float(disc), float(ka), np.asarray(kb).ravel())
+        problem = self._problem_at(q)
         if problem:
             raise WorkspaceError(f"x = {_fmt(xa)} m: {problem}")
         return q
@@ -507,20 +510,6 @@ class DeltaModel:
                 raise WorkspaceError(f"point {i}: {prefix}{problem}")
         return _unstack(res[0], n)
 
-    def find_invalid_q(self, Q: ArrayLike) -> tuple[int, str] | None:
-        """The first row of ``Q`` that is not a valid configuration, and why; None if all are.
-
-        Like :meth:`check_q_batch`, without raising: for callers (the simulator) that
-        report the problem in their own terms. Rows that are not finite count as invalid.
-        """
-        Qa = np.atleast_2d(np.asarray(Q, dtype=float))
-        bad = ~np.all(np.isfinite(Qa), axis=1)
-        if bad.any():
-            i = int(np.argmax(bad))
-            return i, f"q = {_fmt(Qa[i])} rad is not finite"
-        diag = evaluate_dense(self.mapped("conditioning", Qa.shape[0]), [Qa])
-        return self.conditioning_problem(Qa, *diag)
-
     def conditioning_problem(
         self, Q: NDArray[np.float64], disc: NDArray[np.float64], ka: NDArray[np.float64], kb: NDArray[np.float64]
     ) -> tuple[int, str] | None:
@@ -569,6 +558,7 @@ class DeltaModel:
             Naming the index of the first unreachable or near-singular row.
         """
         return self.batch("ik", X)
+
 
 def _threads() -> int:
     return max(1, min(2, os.cpu_count() or 1))

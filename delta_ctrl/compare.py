@@ -18,6 +18,7 @@ plant is never tuned to reproduce the paper's numbers.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -102,13 +103,20 @@ class Comparison:
 
     def statistics(self, law: str) -> dict[str, float]:
         """Ensemble mean of every metric of ``law``, with the spread of the RMSE."""
-        ms = [r.metrics() for r in self.runs[law]]
-        out: dict[str, float] = {}
-        for name in RMSE_FIELDS + ("max_error", "rms_torque_all", "chattering", "peak_torque"):
-            out[name] = float(np.mean([getattr(m, name) for m in ms]))
-        rmse = np.array([m.rmse for m in ms])
-        out.update(rmse_std=float(rmse.std(ddof=1)) if len(rmse) > 1 else 0.0,
-                   rmse_min=float(rmse.min()), rmse_max=float(rmse.max()), realisations=len(ms))
+        return dict(self._statistics[law])
+
+    @cached_property
+    def _statistics(self) -> dict[str, dict[str, float]]:
+        """The statistics of every law, computed once (ranking, ties and tables all read them)."""
+        out: dict[str, dict[str, float]] = {}
+        for law, runs in self.runs.items():
+            ms = [r.metrics() for r in runs]
+            st = {name: float(np.mean([getattr(m, name) for m in ms]))
+                  for name in RMSE_FIELDS + ("max_error", "rms_torque_all", "chattering", "peak_torque")}
+            rmse = np.array([m.rmse for m in ms])
+            st.update(rmse_std=float(rmse.std(ddof=1)) if len(rmse) > 1 else 0.0,
+                      rmse_min=float(rmse.min()), rmse_max=float(rmse.max()), realisations=len(ms))
+            out[law] = st
         return out
 
     def improvements(self) -> dict[str, dict[str, float]]:

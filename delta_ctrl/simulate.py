@@ -462,7 +462,8 @@ class Simulator:
         dists = _per_run(list(disturbances) if disturbances is not None else [None], m, "disturbances")
         offs = _per_run(list(encoder_offsets) if encoder_offsets is not None else [None], m, "encoder_offsets")
         n = len(ref.t)
-        Rs = [self._inputs(ref, d) for d in dists]
+        undisturbed = self._inputs(ref, None)  # shared by every run without its own disturbance
+        Rs = [undisturbed if d is None else self._inputs(ref, d) for d in dists]
         P = np.stack([self.parameters(g, s, o) for g, s, o in zip(gains, specs, offs)])
         Z0 = np.stack([self.initial_state(ref, o) for o in offs])
         total = Rs[0].shape[0]

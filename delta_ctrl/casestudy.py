@@ -230,7 +230,8 @@ class CaseStudy:
             ``improvement`` (NPD-SMC over each other law: paired mean and 95 % half-width
             [%], the paper's quoted), ``ratio_to_paper`` per law; ``torque`` (RMS and peak
             [N m]) and ``chattering`` [N m/step] per law; ``synthesised`` (H, K_pmin,
-            K_dmin), ``synthesis_status``, ``h_over_torque_limit``; ``accel_scale`` (the
+            K_dmin), ``synthesis_status`` (a key) and ``synthesis_headline`` (in words),
+            ``h_over_torque_limit``; ``accel_scale`` (the
             largest scaling of the accelerations that certifies the given gains, 0 when
             none) and ``h_needed`` (the smallest H meeting (15) with no margin) [N m].
         """
@@ -260,6 +261,7 @@ class CaseStudy:
             "chattering": {law: s["chattering"] for law, s in st.items()},
             "synthesised": dict(syn.values) if syn is not None else None,
             "synthesis_status": syn.status if syn is not None else "not computed",
+            "synthesis_headline": syn.headline if syn is not None else "not computed",
             "synthesised_certified": self.synthesised.certified if self.synthesised is not None else False,
             "h_over_torque_limit": (syn.values["h"] > self.torque_limit) if syn is not None else None,
             "torque_limit": self.torque_limit,
@@ -288,6 +290,9 @@ class DesignStudy:
     engine: BoundsEngine
     timings: dict[str, float] = field(default_factory=dict)
     """Wall time of each stage [s] (the report adds its own sections')."""
+    results: dict[Any, Any] = field(default_factory=dict, repr=False, compare=False)
+    """Results computed from the study by other modules, kept so that each is computed once
+    (e.g. the verified tuned gains, read by the summary and by the tuning section)."""
 
     @classmethod
     def compute(

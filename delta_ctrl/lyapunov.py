@@ -234,24 +234,28 @@ class LyapunovMonitor:
         -------
         matplotlib.figure.Figure
         """
-        import matplotlib.pyplot as plt  # noqa: PLC0415
+        from .plotting import new_figure, style  # noqa: PLC0415
 
         if ax is None:
-            fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+            fig, grid = new_figure(2, 1, width=7.0, row_height=2.2)
+            axes = grid[:, 0]
         else:
             axes = ax
             fig = axes[0].figure
-        axes[0].plot(self.t, self.V, lw=1)
-        axes[0].set_ylabel("V (18) [J]")
-        axes[1].plot(self.t, self.V_dot_diff, lw=1, label="dV/dt (differences)")
-        axes[1].plot(self.t, self.V_dot_exact, lw=1, ls="--", label="dV/dt (19)-(21)")
-        if np.isfinite(self.bound_25).any():
-            axes[1].plot(self.t, self.bound_25, lw=1, label="bound (25)")
-        axes[1].set_ylabel("[W]")
-        axes[1].set_xlabel("t [s]")
-        axes[1].legend(fontsize=8)
-        axes[0].set_title(f"Lyapunov function along the run {self.label}".rstrip())
-        fig.tight_layout()
+        with style():
+            axes[0].plot(self.t, self.V, lw=1, color="C0")
+            axes[0].set_ylabel("V (18) [J]")
+            axes[1].plot(self.t, self.V_dot_diff, lw=1, color="C0", label="dV/dt, differences of V along the run")
+            axes[1].plot(self.t, self.V_dot_exact, lw=1, ls="--", color="C1", label="dV/dt, exact (19)-(21)")
+            if np.isfinite(self.bound_25).any():
+                axes[1].plot(self.t, self.bound_25, lw=1.4, color="C2", label="the proof's bound (25)")
+            axes[1].set_ylabel("dV/dt [W]")
+            axes[1].set_xlabel("t [s]")
+            if ax is None:
+                fig.legend(*axes[1].get_legend_handles_labels(), loc="outside lower center", ncol=3, frameon=False)
+            else:
+                axes[1].legend(fontsize=8)
+            axes[0].set_title(f"Lyapunov function along the run {self.label}".rstrip())
         return fig
 
 

@@ -335,26 +335,38 @@ def _label(res: Any) -> str:
     return f"{res.controller.title} ({res.controller.switch})" if res.controller.law != "npd" else res.controller.title
 
 
+def _series_style(results: Sequence[Any], labels: Sequence[str] | None) -> list[tuple[str, str]]:
+    """(colour, label) of each run: the controller's colour and name, or, when ``labels`` are
+    given (runs of one controller with different gains), one colour per label."""
+    if labels is None:
+        return [(CONTROLLER_COLORS.get(r.controller.law, "k"), _label(r)) for r in results]
+    if len(labels) != len(results):
+        raise ValueError(f"{len(labels)} labels for {len(results)} runs")
+    return [(f"C{k}", label) for k, label in enumerate(labels)]
+
+
 def _plot_series(results: Sequence[Any], axes: Any, values: Any, ylabel: str,
-                 limit: tuple[float, str] | None = None, legend: bool = True) -> None:
+                 limit: tuple[float, str] | None = None, legend: bool = True,
+                 labels: Sequence[str] | None = None) -> None:
     from matplotlib.lines import Line2D  # noqa: PLC0415
 
+    styles = _series_style(results, labels)
     with style():
         data = [values(res) for res in results]
-        for res, d in zip(results, data):
+        for (color, _), res, d in zip(styles, results, data):
             for i, ax in enumerate(axes):
-                ax.plot(res.t, d[:, i], color=CONTROLLER_COLORS.get(res.controller.law, "k"), lw=0.8)
+                ax.plot(res.t, d[:, i], color=color, lw=0.8)
         for i, ax in enumerate(axes):
             ax.set_ylabel(ylabel.format(i=i + 1, axis="xyz"[i]))
             fit_ylim(ax, [d[:, i] for d in data], [limit] if limit else (), symmetric=True)
         axes[-1].set_xlabel("time [s]")
         if not legend:
             return
-        _legend_below(axes[0].figure, [Line2D([], [], color=CONTROLLER_COLORS.get(r.controller.law, "k"), label=_label(r))
-                            for r in results])
+        _legend_below(axes[0].figure, [Line2D([], [], color=color, label=label) for color, label in styles])
 
 
-def plot_tracking_errors(results: Sequence[Any], *, title: str | None = None) -> Any:
+def plot_tracking_errors(results: Sequence[Any], *, title: str | None = None,
+                         labels: Sequence[str] | None = None) -> Any:
     """The x, y and z tracking errors x_d - x [mm] of several runs (the paper's Figs. 3-5, 9-11).
 
     Parameters
@@ -362,13 +374,21 @@ def plot_tracking_errors(results: Sequence[Any], *, title: str | None = None) ->
     results : sequence of SimResult
         Typically NPD, PD-SMC and NPD-SMC on one case, overlaid.
     title : str, optional
+    labels : sequence of str, optional
+        One legend label per run, each drawn in its own colour (e.g. one controller with the
+        paper's and the tuned gains); default: the controller's name and colour.
 
     Returns
     -------
     matplotlib.figure.Figure
+
+    Raises
+    ------
+    ValueError
+        If ``labels`` and ``results`` differ in length.
     """
     fig, axes = new_figure(3, 1)
-    _plot_series(results, axes[:, 0], lambda r: 1e3 * r.errors, "{axis} error\n[mm]")
+    _plot_series(results, axes[:, 0], lambda r: 1e3 * r.errors, "{axis} error\n[mm]", labels=labels)
     with style():
         fig.suptitle(title or "Tracking errors")
     return fig
@@ -647,7 +667,7 @@ def plot_tuning_convergence(results: Any, *, title: str | None = None) -> Any:
     -------
     matplotlib.figure.Figure
     """
-    runs, fig, ax = _tuning_axes(results, 2.6)
+    runs, fig, ax = _tuning_axes(results, 2.1)
     with style():
         for k, (label, res) in enumerate(runs.items()):
             it, best = res.convergence()
@@ -676,7 +696,7 @@ def plot_tuning_front(results: Any, *, title: str | None = None) -> Any:
     -------
     matplotlib.figure.Figure
     """
-    runs, fig, ax = _tuning_axes(results, 2.8)
+    runs, fig, ax = _tuning_axes(results, 2.5)
     with style():
         for k, (label, res) in enumerate(runs.items()):
             f = res.front()
@@ -697,6 +717,6 @@ def plot_tuning_front(results: Any, *, title: str | None = None) -> Any:
         ax.set_yscale("log")
         ax.set_xlabel("relative margin of (15), (H - rhs) / rhs [%] (fails left of 0)")
         ax.set_ylabel("mean RMSE [mm]")
-        ax.legend(loc="best", markerscale=2)
+        fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncol=3, frameon=False, markerscale=2)
         ax.set_title(title or "Tuning: tracking against the margin of (15)")
     return fig

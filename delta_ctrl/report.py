@@ -414,7 +414,7 @@ def summary_section(study: DesignStudy) -> list[Block]:
             return Cell("not computed")
         text = f"H {v['h']:.3g}, K_pmin {v['kp_min']:.3g}, K_dmin {v['kd_min']:.3g}"
         if s["synthesis_status"] != "ok":
-            return Cell(text + f"; no valid gains ({s['synthesis_status']})", "fail")
+            return Cell(text + f": {s['synthesis_headline']}; not realisable", "fail")
         if s["h_over_torque_limit"]:
             return Cell(text + f"; certified, but H > the torque limit {s['torque_limit']:.3g} N m: not realisable",
                         "fail")
@@ -426,6 +426,34 @@ def summary_section(study: DesignStudy) -> list[Block]:
         acc = ("no scaling of the accelerations" if not a else f"accelerations scaled by {a:.3g}")
         return f"{acc}; or H > {s['h_needed']:.3g} N m (given {study.gains.h:.3g})"
 
+    from .tuning import tuned_summary  # noqa: PLC0415
+
+    tuned = {c: tuned_summary(study, c) for c in sums}
+
+    def tuned_cell(c: int) -> Cell:
+        items = tuned[c]
+        if not items:
+            return Cell("no tuned gains shipped for this case")
+        det = sums[c]["deterministic"]
+
+        def pm(x: float, fmt: str) -> str:
+            return "" if det else f" ± {x:{fmt}}"
+
+        first = next((t for t in items.values() if "paper_rmse_mm" in t), None)
+        parts = [] if first is None else [
+            f"paper gains {first['paper_rmse_mm']:.2f}{pm(first['paper_rmse_ci95_mm'], '.2f')} mm"]
+        ok = True
+        for label, t in items.items():
+            if t["diverged"] or "rmse_mm" not in t:
+                parts.append(f"{label} ({t['file']}): diverged")
+                ok = False
+                continue
+            word = "lower" if t["improvement"] >= 0 else "higher"
+            parts.append(f"{label} ({t['file']}): {t['rmse_mm']:.2f}{pm(t['rmse_ci95_mm'], '.2f')} mm, "
+                         f"{abs(t['improvement']):.1f}{pm(t['improvement_ci95'], '.1f')} % {word} (paired), "
+                         f"{t['verdict']}, peak command {t['peak_command']:.2f} N m")
+        return Cell("; ".join(parts), "" if ok else "fail")
+
     rows = (row("certificate (15)-(17), given gains", verdict),
             row("lowest RMSE (95 % interval)", winner),
             row("NPD+SMC vs NPD: RMSE improvement, paired", imp("npd")),
@@ -433,7 +461,8 @@ def summary_section(study: DesignStudy) -> list[Block]:
             row("the paper's ranking", holds),
             row("RMS / peak torque [N m]", torque),
             row("chattering [N m/step]", chat),
-            row("synthesised gains (10 % margin)", synth),
+            ("tuned gains: RMSE of NPD+SMC (sign), same protocol (95 % interval)", *[tuned_cell(c) for c in sums]),
+            row(f"synthesised gains ({100 * study.settings.synthesis_margin:g} % margin)", synth),
             row("what would certify the given gains", would))
     out: list[Block] = []
     if study.settings.quick:
@@ -584,8 +613,11 @@ def synthesis_section(study: DesignStudy) -> list[Block]:
                     "sliding term alone saturates the actuator, which the theorem does not model. These gains are "
                     "not realisable on this robot, whatever the certificate below says.", "fail"))
             if cs.synthesised is not None:
-                out.append(Paragraph("Synthesised gains with the same bounds: " + cs.synthesised.verdict(),
-                                     "ok" if cs.synthesised.certified else "fail"))
+                usable = syn.feasible and syn.values["h"] <= cs.torque_limit
+                lead = ("Synthesised gains with the same bounds: " if usable else
+                        "The synthesised gains, not realisable on this robot, with the same bounds: ")
+                out.append(Paragraph(lead + cs.synthesised.verdict(),
+                                     "ok" if cs.synthesised.certified and usable else "fail"))
         if env is not None:
             out.append(Bullets(tuple(env.lines(cert.bounds.V_m.value if cert.bounds.V_m is not None else None))))
     curves = {f"case {c}": cs.margins for c, cs in study.cases.items()}
@@ -742,8 +774,9 @@ table { max-width: 100%; }
 table.long { page-break-inside: auto; }
 table.long tr { page-break-inside: avoid; }
 table.compact { font-size: 6.8pt; }
-table.compact td, table.compact th { white-space: nowrap; padding: 1pt 3pt; }
-td { overflow-wrap: anywhere; }
+table.compact td { white-space: nowrap; padding: 1pt 3pt; }
+table.compact th { padding: 1pt 3pt; }
+td { overflow-wrap: break-word; }
 td.hash { font-family: "DejaVu Sans Mono", monospace; font-size: 6.5pt; word-break: break-all; }
 figure.half svg { max-height: 112mm; width: auto; max-width: 100%; display: block; margin: 0 auto; }
 ul.note { margin-top: 0; }

@@ -706,25 +706,28 @@ class TuningResult:
         """
         from .tables import Cell, Column, Table
 
-        cols = (Column("gains"), Column("RMSE", "mm", ".3f"), Column("95 % CI +-", "mm", ".3f"),
-                Column("max error", "mm", ".3f"), Column("peak commanded", "N m", ".3f"),
-                Column("RMS torque", "N m", ".3f"), Column("chattering", "N m/step", ".4f"),
-                Column("saturated", "%", ".2f"), Column("verdict"), Column("margin (15)", "%", "+.1f"),
-                Column("margin (16)", "%", "+.1f"), Column("margin (17)", "%", "+.1f"))
+        cols = (Column("gains"), Column("RMSE ± 95 %", "mm"), Column("max error", "mm", ".3f"),
+                Column("peak command", "N m", ".3f"), Column("RMS torque", "N m", ".3f"),
+                Column("chattering", "N m/step", ".4f"), Column("saturated", "%", ".2f"), Column("verdict"),
+                Column("margins (15) / (16) / (17)", "%"))
         tau_max = self.problem.tau_max
         rows = []
         for label, e in self.rows.items():
             if e.diverged:
-                rows.append((label, Cell("diverged", "fail"), *([""] * 10)))
+                rows.append((label, Cell("diverged", "fail"), *(["not run to the end"] * 5), Cell("diverged", "fail"),
+                             "not computed"))
                 continue
             s = e.summary
             m = e.margins or {}
             verdict = _verdict(e, tau_max)
-            rows.append((label, 1e3 * s["rmse"], 1e3 * s["rmse_ci95"], 1e3 * s["max_error"], e.peak_command,
-                         s["rms_torque_all"], s["chattering"], 100 * e.saturated_fraction,
-                         Cell(verdict, "ok" if verdict == "certified" else "fail"),
-                         *(100 * m[k] if k in m else "" for k in ("15", "16", "17"))))
-        notes = (f"peak commanded: the controller's torque before the actuators' limit tau_max = {tau_max:g} N m; "
+            margins = (" / ".join(f"{100 * m[k]:+.1f}" for k in ("15", "16", "17")) if all(k in m for k in
+                                                                                          ("15", "16", "17"))
+                       else "no certificate")
+            rows.append((label, Cell(f"{1e3 * s['rmse']:.3f} ± {1e3 * s['rmse_ci95']:.3f}", numeric=True),
+                         1e3 * s["max_error"], e.peak_command, s["rms_torque_all"], s["chattering"],
+                         100 * e.saturated_fraction, Cell(verdict, "ok" if verdict == "certified" else "fail"),
+                         Cell(margins, numeric=True)))
+        notes = (f"peak command: the controller's torque before the actuators' limit tau_max = {tau_max:g} N m; "
                  "saturated: share of samples and joints above it",
                  "margins: relative, (lhs - rhs) / rhs of (15)-(17) at the gains' lambda")
         return Table(cols, tuple(rows), title=title or "Tuned gains beside the paper's and the synthesised ones",
@@ -1041,6 +1044,80 @@ def shipped_tuned_gains(case: int) -> dict[str, Gains]:
     return {label: load_gains(folder / name) for label, name in SHIPPED_TUNED.get(case, {}).items()}
 
 
+def verified_tuned(study: Any, case: int) -> tuple[TuningProblem, dict[str, Evaluation]]:
+    """The shipped tuned gains of ``case`` re-verified on the study's plant, with the paper's and the
+    synthesised gains (:func:`table_rows`, runs kept), computed once per study.
+
+    Parameters
+    ----------
+    study : DesignStudy
+        The report's study: its model, plant, case trajectory, certificate bounds and ensemble.
+    case : int
+        The paper's case, 1 or 2.
+
+    Returns
+    -------
+    (TuningProblem, dict of str to Evaluation)
+        The problem (NPD-SMC, sign, the case's bounds) and the verified rows by label
+        (``paper``, ``synthesised``, then the labels of :data:`SHIPPED_TUNED`).
+    """
+    key = ("tuning.verified_tuned", case)
+    if key not in study.results:
+        cs = study.cases[case]
+        bounds = cs.certificate.bounds
+        values = {k: v for k, v in bounds.values().items() if k != "alpha"}
+        traj = cs.trajectories["paper"]
+        problem = TuningProblem(study.model, study.plant, traj, ControllerSpec("npd-smc", "sign"),
+                                certificate=(values, np.asarray(traj.qd), np.asarray(traj.qdd)),
+                                search_ensemble=4, verify_ensemble=study.settings.ensemble)
+        shipped = shipped_tuned_gains(case)
+        rows = table_rows(problem, {label: (g, problem.spec.boundary_layer) for label, g in shipped.items()},
+                          keep_runs=True)
+        study.results[key] = (problem, rows)
+    return study.results[key]  # type: ignore[no-any-return]
+
+
+def tuned_summary(study: Any, case: int) -> dict[str, dict[str, Any]]:
+    """Each shipped tuned gains' figures beside the paper's gains, for the report's summary.
+
+    Parameters
+    ----------
+    study : DesignStudy
+    case : int
+        The paper's case, 1 or 2.
+
+    Returns
+    -------
+    dict
+        Label (``tuned``, ``tuned-certified``) to ``file``; ``rmse_mm`` and ``rmse_ci95_mm``
+        (95 % half-width of the mean over the encoder offsets), the paper gains' ``paper_rmse_mm``
+        and ``paper_rmse_ci95_mm`` under the same protocol; ``improvement`` (the paired mean
+        of ``100 (paper_j - tuned_j) / paper_j`` over realisation j [%]) and ``improvement_ci95``;
+        ``verdict`` (certified or not, or why not applicable), ``peak_command`` [N m],
+        ``diverged`` (None, or the message). Empty when no tuned gains are shipped for ``case``.
+    """
+    from .compare import mean_interval
+
+    problem, rows = verified_tuned(study, case)
+    paper = rows["paper"]
+    out: dict[str, dict[str, Any]] = {}
+    for label, name in SHIPPED_TUNED.get(case, {}).items():
+        e = rows.get(label)
+        if e is None:
+            continue
+        item: dict[str, Any] = {"file": name, "diverged": e.diverged, "verdict": _verdict(e, problem.tau_max),
+                                "peak_command": e.peak_command}
+        if e.diverged is None and paper.diverged is None:
+            a = np.array([r.metrics().rmse for r in e.runs])
+            b = np.array([r.metrics().rmse for r in paper.runs])
+            imp, hw = mean_interval(100.0 * (b - a) / b) if len(a) == len(b) and len(a) else (math.nan, math.nan)
+            item.update(rmse_mm=1e3 * e.summary["rmse"], rmse_ci95_mm=1e3 * e.summary["rmse_ci95"],
+                        paper_rmse_mm=1e3 * paper.summary["rmse"], paper_rmse_ci95_mm=1e3 * paper.summary["rmse_ci95"],
+                        improvement=imp, improvement_ci95=hw)
+        out[label] = item
+    return out
+
+
 def report_section(study: Any) -> list[Any]:
     """The report's "Tuned gains" section: per case the table, convergence, front and tracking errors.
 
@@ -1059,16 +1136,11 @@ def report_section(study: Any) -> list[Any]:
         "seed 0) with the comparison's protocol beside the paper's and the synthesised gains; the figures come "
         f"from a small tune of {REPORT_BUDGET} evaluations made for this report.")]
     for c, cs in study.cases.items():
-        bounds = cs.certificate.bounds
-        values = {k: v for k, v in bounds.values().items() if k != "alpha"}
         traj = cs.trajectories["paper"]
-        problem = TuningProblem(study.model, study.plant, traj, ControllerSpec("npd-smc", "sign"),
-                                certificate=(values, np.asarray(traj.qd), np.asarray(traj.qdd)),
-                                search_ensemble=4, verify_ensemble=study.settings.ensemble)
+        problem, rows = verified_tuned(study, c)
         small = tune(problem, REPORT_BUDGET, show_progress=False, start=[Gains.paper()], verify_top=1)
         shipped = shipped_tuned_gains(c)
-        small.rows = table_rows(problem, {label: (g, problem.spec.boundary_layer) for label, g in shipped.items()},
-                                keep_runs=True)
+        small.rows = dict(rows)
         out.append(Heading(f"Case {c}"))
         out.append(small.table(title=f"Case {c}: tuned gains beside the paper's and the synthesised ones "
                                      f"(plant '{study.plant.name}', {study.settings.ensemble} encoder offsets)"))
@@ -1077,13 +1149,16 @@ def report_section(study: Any) -> list[Any]:
                                       certificate=problem.certificate, certified=True)
             why = certified.certified_infeasible() or "no certified candidate was found"
             out.append(Paragraph(f"No certified tuning for case {c}: {why}.", "fail"))
-        runs = [small.rows[k].runs[0] for k in ("paper", "tuned") if k in small.rows and small.rows[k].runs]
+        shown = [k for k in ("paper", "tuned") if k in small.rows and small.rows[k].runs]
+        runs = [small.rows[k].runs[0] for k in shown]
+        names = {"paper": "NPD+SMC (sign), the paper's gains", "tuned": f"NPD+SMC (sign), tuned gains "
+                                                                        f"({SHIPPED_TUNED.get(c, {}).get('tuned', '')})"}
 
-        def errors(runs: list[Any] = runs, c: int = c) -> Any:
+        def errors(runs: list[Any] = runs, c: int = c, labels: tuple[str, ...] = tuple(names[k] for k in shown)) -> Any:
             from .plotting import plot_tracking_errors
 
             return plot_tracking_errors(runs, title=f"Case {c}: tracking errors, paper gains and tuned gains "
-                                                    "(first encoder offset)")
+                                                    "(first encoder offset)", labels=labels)
 
         out.append(Figure(errors, f"Case {c}: x, y, z tracking errors of NPD-SMC with the paper's gains and with "
                                   "the shipped tuned gains (the first realisation of the table's ensemble)."))

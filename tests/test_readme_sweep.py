@@ -27,9 +27,11 @@ def test_example_block(tmp_path: Path) -> None:
     c1 = d["cases"]["1"]
     for law, title in (("npd", "NPD"), ("pd-smc", "PD+SMC"), ("npd-smc", "NPD+SMC")):
         s = c1["controllers"][law]
-        check(f"{title} {{}} [-inf, {{}}] {{}} [{{}}, {{}}] {{}} [{{}}, inf] {{}} [{{}}, inf] {{}} {{}}",
-              [_mm(s["rmse"]["q05"])[0], _mm(s["rmse"]["q05"])[2], *_mm(s["rmse"]["q50"]),
-               *_mm(s["rmse"]["q95"])[:2], *_mm(s["max_error"]["q95"])[:2], 100 * s["failure_rate"]["value"], 100 * s["saturation_rate"]["value"]],
+        # at N = 40 the 5 % and 95 % quantiles' intervals are one-sided (null in the JSON): "n too small"
+        assert s["rmse"]["q05"]["ci"][0] is None and s["rmse"]["q95"]["ci"][1] is None
+        check(f"{title} {{}} [n too small] {{}} [{{}}, {{}}] {{}} [n too small] {{}} [n too small] {{}} {{}}",
+              [_mm(s["rmse"]["q05"])[0], *_mm(s["rmse"]["q50"]), _mm(s["rmse"]["q95"])[0],
+               _mm(s["max_error"]["q95"])[0], 100 * s["failure_rate"]["value"], 100 * s["saturation_rate"]["value"]],
               after=EXAMPLE)
     for key, title in (("npd-smc - npd", "NPD+SMC - NPD"), ("npd-smc - pd-smc", "NPD+SMC - PD+SMC")):
         p = c1["paired"][key]

@@ -88,6 +88,42 @@ def test_summary_names_a_winner_with_an_interval(quick_report: Path) -> None:
     # the paired improvements carry their interval too
     assert len(re.findall(r"[+-]\d+\.\d ± \d+\.\d % \(paper \d+ %\)", summary)) == 4, summary
     assert "largest certified V_m: 0" not in summary
+    # the shipped tuned gains per case beside the paper's, both with their interval, the paired
+    # improvement with its interval; and the paper gains' figure there is the comparison's NPD+SMC,
+    # computed apart (compare() against the tuner's verification, same protocol)
+    tuned = re.findall(r"paper gains (\d+\.\d+) ± (\d+\.\d+) mm; tuned \(tuned_case(\d)\.toml\): (\d+\.\d+) ± "
+                       r"(\d+\.\d+) mm, (\d+\.\d) ± (\d+\.\d) % (lower|higher) \(paired\)", summary)
+    assert [t[2] for t in tuned] == ["1", "2"], summary
+    npd_smc = [float(w[1]) for w in re.findall(r"(NPD\+SMC)(?: \(tied with [^)]*\))?: RMSE (\d+\.\d+) ±", summary)]
+    comparison = html.unescape(_section_html((quick_report / "report.html").read_text(encoding="utf-8"), "comparison"))
+    ours = [float(x) for x in re.findall(r"<td>RMSE \[mm\]</td>(?:<td[^>]*>[^<]*</td>){4}<td[^>]*>(\d+\.\d+) ±", comparison)]
+    assert len(ours) == 2, comparison
+    for (paper, paper_ci, _, rmse, rmse_ci, imp, imp_ci, word), cmp_rmse in zip(tuned, ours):
+        assert float(paper) == pytest.approx(cmp_rmse, abs=0.006)  # both printed to 0.01 mm
+        assert float(rmse) > 0 and float(rmse_ci) > 0 and float(paper_ci) > 0 and float(imp_ci) > 0
+        assert (word == "lower") == (float(rmse) < float(paper))
+    assert npd_smc == [] or all(x > 0 for x in npd_smc)
+    # statuses in words, not the code's keys
+    assert "infeasible_torque_limit" not in summary and "kd_min_above_kd_max" not in summary
+
+
+def test_sensitivity_section_is_present_with_every_reading_and_its_conclusions(quick_report: Path) -> None:
+    text = html.unescape(_section_html((quick_report / "report.html").read_text(encoding="utf-8"), "sensitivity"))
+    # 4 holds x 2 gain readings x 3 switches per case, one row each, one of them the default
+    for case in (1, 2):
+        assert f"Case {case}: the comparison under each reading" in text
+    assert text.count("<td>default</td>") + text.count('<td class="ok">default</td>') == 2, "one default per case"
+    rows = re.findall(r"<tr><td[^>]*>(0|0\.5|2|8)</td><td[^>]*>(joint|motor)</td><td[^>]*>(sign|sat|tanh)</td>", text)
+    assert len(rows) == 2 * 4 * 2 * 3, len(rows)
+    assert "Survives every reading" in text or "Holds under every reading" in text or "Depends on the reading" in text
+
+
+def test_no_interval_is_printed_with_an_infinite_end(quick_report: Path) -> None:
+    """Order-statistic intervals undefined at the report's small N read "n too small", not [-inf, x]."""
+    cells = _cells((quick_report / "report.html").read_text(encoding="utf-8"))
+    assert not [c for c in cells if re.search(r"\binf\b", c)], [c for c in cells if re.search(r"\binf\b", c)]
+    robust = html.unescape(_section_html((quick_report / "report.html").read_text(encoding="utf-8"), "robustness"))
+    assert "n too small" in robust and re.search(r"needs? at least \d+ scenarios", robust), robust
 
 
 def _cells(text: str) -> list[str]:

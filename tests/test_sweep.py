@@ -162,3 +162,20 @@ value = 2.0
     assert np.all(np.isfinite(t["diverged_t"][div])) and all("diverged" in r for r in t["reason"][div])
     s = analyse(spec, 4, t).controller_stats(1, "npd")
     assert s["failed"] == int(div[t["controller"] == "npd"].sum())
+
+
+def test_quantile_interval_needs_the_sample_size_of_its_closed_form() -> None:
+    """The 5 % quantile's two-sided 95 % order-statistic interval needs P(no sample below it) =
+    0.95^n <= 0.025, i.e. n >= log(0.025) / log(0.95) = 71.9: 72 (and 72 for 95 %, by symmetry)."""
+    import math as _math
+
+    from delta_ctrl.sweep.analysis import quantile_ci, quantile_ci_min_n
+
+    n_closed = _math.ceil(_math.log(0.025) / _math.log(0.95))
+    assert quantile_ci_min_n(0.05) == quantile_ci_min_n(0.95) == n_closed == 72
+    rng = np.random.default_rng(0)
+    for p in (0.05, 0.95):
+        _, lo, hi = quantile_ci(rng.random(n_closed), p)
+        assert _math.isfinite(lo) and _math.isfinite(hi)
+        _, lo, hi = quantile_ci(rng.random(n_closed - 1), p)
+        assert not (_math.isfinite(lo) and _math.isfinite(hi))

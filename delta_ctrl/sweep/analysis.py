@@ -77,6 +77,29 @@ def quantile_ci(x: NDArray[np.float64], p: float, level: float = CONFIDENCE) -> 
     return value, low, high
 
 
+def quantile_ci_min_n(p: float, level: float = CONFIDENCE) -> int:
+    """The smallest sample size for which :func:`quantile_ci` of the ``p`` quantile has two finite ends.
+
+    Parameters
+    ----------
+    p : float
+        The quantile, in (0, 1).
+    level : float
+        Confidence level.
+
+    Returns
+    -------
+    int
+        E.g. 72 for the 5 % and 95 % quantiles at 95 %: below it the order-statistic
+        interval is one-sided.
+    """
+    a = (1.0 - level) / 2.0
+    n = 1
+    while int(stats.binom.ppf(a, n, p)) < 1 or int(stats.binom.ppf(1.0 - a, n, p)) + 1 > n:
+        n += 1
+    return n
+
+
 def wilson(k: int, n: int, level: float = CONFIDENCE) -> tuple[float, float, float]:
     """A proportion ``k / n`` with its Wilson score interval: (rate, low, high).
 
@@ -356,6 +379,8 @@ class SweepAnalysis:
 
         def ci(v: dict[str, Any]) -> Cell:
             lo, hi = v["ci"]
+            if not (math.isfinite(lo) and math.isfinite(hi)):
+                return Cell(f"{1e3 * v['value']:.3f} [n too small]", numeric=True)
             return Cell(f"{1e3 * v['value']:.3f} [{1e3 * lo:.3f}, {1e3 * hi:.3f}]", numeric=True)
 
         rows = []
@@ -366,8 +391,16 @@ class SweepAnalysis:
                          100 * s["saturation_rate"]["value"]))
         cols = (Column("controller"), Column("RMSE 5 %", "mm"), Column("RMSE 50 %", "mm"), Column("RMSE 95 %", "mm"),
                 Column("max error 95 %", "mm"), Column("failed", "%", ".2f"), Column("saturated", "%", ".1f"))
+        need = {q: quantile_ci_min_n(q) for q in QUANTILES}
+        short = [q for q in QUANTILES if self.scenarios_done < need[q]]
+        plural = len(short) > 1
+        notes = (() if not short else (
+            f"n too small: the distribution-free 95 % interval{'s' if plural else ''} of the "
+            + " and ".join(f"{100 * q:g} %" for q in short) + f" quantile{'s need' if plural else ' needs'} at least "
+            + " and ".join(sorted({str(need[q]) for q in short})) + f" scenarios (here {self.scenarios_done}; "
+            "below that one end is undefined)",))
         return Table(cols, rows, title=f"Case {case}: RMSE (34) and max error over {self.scenarios_done} scenarios, "
-                                       "quantile [95 % interval]")
+                                       "quantile [95 % interval]", notes=notes)
 
     def paired_table(self, case: int) -> Any:
         """The paired differences RMSE(NPD-SMC) - RMSE(other) [mm] (a :class:`~delta_ctrl.tables.Table`).
@@ -385,6 +418,8 @@ class SweepAnalysis:
 
         def ci(v: dict[str, Any], scale: float, fmt: str) -> Cell:
             lo, hi = v["ci"]
+            if not (math.isfinite(lo) and math.isfinite(hi)):
+                return Cell(f"{scale * v['value']:{fmt}} [n too small]", numeric=True)
             return Cell(f"{scale * v['value']:{fmt}} [{scale * lo:{fmt}}, {scale * hi:{fmt}}]", numeric=True)
 
         rows = [(key, ci(p["mean"], 1e3, "+.3f"), ci(p["median"], 1e3, "+.3f"),

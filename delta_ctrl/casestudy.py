@@ -109,6 +109,28 @@ class StudySettings:
         """
         return dataclasses.replace(self, **changes)
 
+    def rows(self) -> list[tuple[str, str, str]]:
+        """Each setting in words: (what it is, its value, the field's name).
+
+        Returns
+        -------
+        list of (str, str, str)
+        """
+        def count(n: int) -> str:
+            k = round(math.log10(n)) if n > 0 else 0
+            return f"10^{k}" if n >= 1000 and 10**k == n else (f"2^{n.bit_length() - 1}" if n >= 1024 and n & (n - 1) == 0
+                                                            else str(n))
+
+        return [("Sobol samples per bound", count(self.samples), "samples"),
+                ("encoder realisations per controller (comparison)", str(self.ensemble), "ensemble"),
+                ("Sobol samples of each l_d(V_m) of the margin curve", count(self.envelope_samples),
+                 "envelope_samples"),
+                ("points of the margin curve", str(self.margin_points), "margin_points"),
+                ("relative margin of the synthesised gains", f"{100 * self.synthesis_margin:g} %", "synthesis_margin"),
+                ("encoder realisations per reading (sensitivity)", str(self.sensitivity_ensemble),
+                 "sensitivity_ensemble"),
+                ("reduced settings (--quick)", "yes" if self.quick else "no", "quick")]
+
     def as_dict(self) -> dict[str, Any]:
         """The settings as a plain dict.
 
@@ -199,7 +221,7 @@ class CaseStudy:
         done = _stage(tm, say, f"case {case}: trajectories ({', '.join(TIME_LAWS)})")
         trajs = {law: case_trajectory(case, law, model=model) for law in TIME_LAWS}
         done()
-        done = _stage(tm, say, f"case {case}: bounds ({cfg.samples:.0e} samples each), certificate, envelope")
+        done = _stage(tm, say, f"case {case}: bounds ({cfg.rows()[0][1]} samples each), certificate, envelope")
         tr = trajs["paper"]
         cert = certify_trajectory(model, gains, qd_d=tr.qd, qdd_d=tr.qdd, t=tr.t, samples=cfg.samples, case=case,
                                   trajectory=tr.summary(case), synthesize_margin=cfg.synthesis_margin,

@@ -1055,7 +1055,13 @@ class LinearAnalysis:
             rows.append([p.name, p.spectral_radius, p.min_damping, *m, *extra])
         title = ("Named points (margins of the joint loop with the smallest delay margin)" if named else
                  "Along the trajectory")
-        return Table(tuple(cols), tuple(tuple(r) for r in rows), title=title)
+        notes = ("rho: spectral radius of the closed loop (stable below 1); min zeta: least damping of its "
+                 "poles; GM: gain margin (factor), PM: phase margin, DM: delay margin, s_m: stability margin (least "
+                 "distance of the loop's Nyquist curve to -1), of the joint loop broken at its torque",)
+        if named:
+            notes += ("T_max: longest control period with a stable loop; d_max: most samples of computation delay "
+                      "with a stable loop (every joint)",)
+        return Table(tuple(cols), tuple(tuple(r) for r in rows), title=title, notes=notes)
 
     def text(self) -> str:
         """The analysis as text: settings, the table of named points, the summary.

@@ -568,7 +568,8 @@ def bounds_section(study: DesignStudy) -> list[Block]:
         "alpha and l_d on the case's trajectory.")]
     for c, cs in study.cases.items():
         b = cs.certificate.bounds
-        out += [Heading(f"Case {c} ({b.samples:.0e} samples per bound, {b.seconds:.1f} s)"), b.table()]
+        n = study.settings.replace(samples=b.samples).rows()[0][1]
+        out += [Heading(f"Case {c} ({n} samples per bound, {b.seconds:.1f} s)"), b.table()]
     return out
 
 
@@ -708,7 +709,7 @@ def provenance_blocks(study: DesignStudy, pv: Provenance) -> list[Block]:
               tuple((role, Path(path).name, Cell(digest, "hash")) for role, (path, digest) in pv.inputs.items()),
               title="Input files (SHA-256; the full paths are in the robot and gains headings above)"),
         Table((Column("package"), Column("version")), tuple(pv.versions.items()), title="Versions"),
-        Table((Column("setting"), Column("value")), tuple((k, str(v)) for k, v in pv.settings.items()),
+        Table((Column("setting"), Column("value"), Column("name (StudySettings)")), tuple(study.settings.rows()),
               title="Settings"),
         Paragraph(f"The workspace is the built-in default (no file): {study.workspace.describe()}.", "note"),
     ]

@@ -19,7 +19,7 @@ import time
 import numpy as np
 
 from delta_ctrl import DeltaModel
-from delta_ctrl.bounds import BoundsEngine
+from delta_ctrl.bounds import BoundsEngine, sampled_bound
 from delta_ctrl.certificate import certify_trajectory
 from delta_ctrl.gains import Gains
 from delta_ctrl.trajectory import case_trajectory
@@ -36,7 +36,7 @@ def loop(engine: BoundsEngine, U: np.ndarray) -> dict[str, float]:
     m = engine.model
     mm = engine.mismatch
     names = mm.parameter_names
-    st = {k: engine._decode(U, V_M, k) for k in NAMES}
+    st = {k: sampled_bound(k).decode(engine, U, V_M) for k in NAMES}
     trues: dict[tuple, DeltaModel] = {}
     best = {"beta1": np.inf, **{k: -np.inf for k in NAMES[1:]}}
     for i in range(len(U)):

@@ -23,7 +23,7 @@ import numpy as np
 
 from _common import best_of, verdict
 from delta_ctrl import DeltaModel
-from delta_ctrl.bounds import _STARTS, _STARTS_L_D, BoundsEngine, _separated, _sym3_extreme_eigenvalues
+from delta_ctrl.bounds import BoundsEngine, _separated, _sym3_extreme_eigenvalues, sampled_bound
 from delta_ctrl.cli import main as cli
 from delta_ctrl.workspace import Workspace
 
@@ -60,9 +60,9 @@ def main() -> None:
     sampled = interpreted.sample(NAMES, 10**5, V_m=V, show_progress=False)
     starts = {}
     for k in NAMES:
-        rows = [u[: interpreted._specs[k].dims] for _, u in sampled[k][1]]
-        starts[k] = [interpreted._decode(u[None, :], V, k)
-                     for u in _separated(rows, _STARTS_L_D if k == "l_d" else _STARTS)]
+        bound = sampled_bound(k)
+        rows = [u[: bound.dims] for _, u in sampled[k][1]]
+        starts[k] = [bound.decode(interpreted, u[None, :], V) for u in _separated(rows, bound.starts)]
     t0 = time.perf_counter()
     for eng in (interpreted, compiled):
         for k in NAMES:

@@ -47,13 +47,12 @@ sample only if it is better. The reported point reproduces the reported value.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import casadi as ca
 import numpy as np
@@ -72,6 +71,18 @@ __all__ = [
     "Bound",
     "Bounds",
     "BoundsEngine",
+    "SampledBound",
+    "Beta1",
+    "Beta2",
+    "CoriolisGain",
+    "GravityBound",
+    "CoriolisSpeedBound",
+    "DisturbanceBound",
+    "MassEigenvalueBound",
+    "CoriolisBound",
+    "RefinementNLP",
+    "SAMPLED_BOUNDS",
+    "sampled_bound",
     "compute_bounds",
     "alpha_bound",
     "speed_bound",
@@ -375,17 +386,753 @@ def _compile(fn: ca.Function, jit: bool) -> ca.Function:
     return compile_functions([fn], f"delta_ctrl_bounds_{fn.name()}", ("-O1",))[0] if jit else fn
 
 
-# ---------------------------------------------------------------------------- the engine
-@dataclass
-class _Spec:
-    """One sampled bound: how to evaluate a batch of states and how to refine one."""
+# ---------------------------------------------------------------------------- the bound classes
+State = dict[str, NDArray[np.float64]]
 
-    name: str
-    sense: str  # "max" or "min"
-    blocks: tuple[str, ...]  # state blocks besides "p"
-    dims: int  # unit-cube columns used (prefix)
-    nlp: Any = None
-    nlp_meta: dict[str, Any] = field(default_factory=dict)
+
+class RefinementNLP:
+    """The refinement NLP of one bound while it is built: decision blocks, their boxes, constraints.
+
+    The workspace point ``p`` comes first (its box and constraints from the workspace region);
+    a bound adds its own blocks with :meth:`add` and its ball or sphere constraints with
+    :meth:`norm_le`, then returns its objective from :meth:`SampledBound.objective`.
+
+    Parameters
+    ----------
+    engine : BoundsEngine
+        Supplies the model (joint angles ``q`` of ``p`` as an expression, the model's
+        CasADi functions) and the workspace region.
+
+    Attributes
+    ----------
+    p, q : casadi.SX
+        The workspace point (3,) and its joint angles (3,) [rad], an expression of ``p``.
+    V : casadi.SX
+        The joint speed bound V_m [rad/s], a parameter of the NLP.
+    functions : ModelFunctions
+        The nominal model's CasADi functions (mass_matrix, coriolis_matrix, gravity).
+    blocks : dict of casadi.SX
+        The decision blocks in the order of the decision vector, ``p`` first.
+    lbx, ubx : list of float
+        Lower and upper box bounds of the decision vector.
+    g, lbg, ubg : list
+        The constraint expressions and their lower and upper bounds.
+    """
+
+    def __init__(self, engine: BoundsEngine) -> None:
+        reg = engine.workspace.region
+        self.p = ca.SX.sym("p", 3)
+        self.q = engine.workspace.q_expr(engine.model, self.p)
+        self.functions = engine.model.functions
+        self.V = ca.SX.sym("V")
+        self.blocks: dict[str, ca.SX] = {"p": self.p}
+        self.lbx, self.ubx = [list(b) for b in reg.variable_bounds()]
+        self.g, self.lbg, self.ubg = (list(x) for x in reg.constraints(self.p))
+
+    def add(self, key: str, size: int, lo: float | Sequence[float], hi: float | Sequence[float]) -> ca.SX:
+        """A new decision block ``key`` of ``size`` entries within the box ``[lo, hi]``.
+
+        Parameters
+        ----------
+        key : str
+            Name of the block; the same key as in the sampled states (``v``, ``qd``, ...) or
+            ``u`` for the auxiliary unit vector of a norm or an eigenvalue.
+        size : int
+            Number of entries.
+        lo, hi : float or sequence of float
+            Box bounds of the entries (one for all, or one per entry); ``-inf``/``inf`` for none.
+
+        Returns
+        -------
+        casadi.SX
+            The block's symbol, a column of ``size`` entries.
+        """
+        s = ca.SX.sym(key, size)
+        self.blocks[key] = s
+        self.lbx.extend(np.broadcast_to(lo, (size,)).tolist())
+        self.ubx.extend(np.broadcast_to(hi, (size,)).tolist())
+        return s
+
+    def norm_le(self, s: ca.SX, r2: ca.SX | float, equal: bool = False) -> None:
+        """Constrain ``||s||^2 <= r2``, or ``= r2`` with ``equal``.
+
+        The equality serves objectives homogeneous in ``s``: their maximum is on the sphere,
+        and the equality keeps IPOPT away from the saddle at ``s = 0``.
+
+        Parameters
+        ----------
+        s : casadi.SX
+            A decision block.
+        r2 : casadi.SX or float
+            The squared radius (a number or an expression of the parameter ``V``).
+        equal : bool
+            The sphere instead of the ball.
+        """
+        self.g.append(ca.sumsqr(s) - r2)
+        self.lbg.append(0.0 if equal else -ca.inf)
+        self.ubg.append(0.0)
+
+
+class SampledBound:
+    """One bound computed by sampling and local refinement: how to sample, evaluate and refine it.
+
+    As toppra's constraint classes, each bound is a small class that knows its own
+    variables; the :class:`BoundsEngine` runs the same sampling and refinement for all.
+    Instances hold no state: the engine passes itself (model, workspace, mismatch and the
+    caches of the disturbance function) to every method.
+
+    Attributes
+    ----------
+    name : str
+        The bound's name in :data:`BOUND_NAMES`.
+    sense : str
+        ``"max"`` or ``"min"`` (beta1 is a minimum).
+    blocks : tuple of str
+        The state blocks besides the workspace point ``p`` (``v`` unit speed direction,
+        ``qd`` joint speed, ``theta``, ``a``, ``c``, ``w`` for l_d); reported in the argmax.
+    dims : int
+        The unit-cube columns of the Sobol sequence the bound uses (a prefix of each row).
+    starts : int
+        Default number of well separated best samples the refinement starts from.
+    """
+
+    name: ClassVar[str] = ""
+    sense: ClassVar[str] = "max"
+    blocks: ClassVar[tuple[str, ...]] = ()
+    dims: ClassVar[int] = 3
+    starts: ClassVar[int] = _STARTS
+
+    @property
+    def needs_speed(self) -> bool:
+        """True when the bound is taken over joint speeds ``||qd|| <= V_m`` (V_m is required)."""
+        return "qd" in self.blocks
+
+    def decode(self, engine: BoundsEngine, U: NDArray[np.float64], V_m: float) -> State:
+        """Unit-cube rows to the states of this bound.
+
+        Parameters
+        ----------
+        engine : BoundsEngine
+            The engine (its workspace maps the first three columns to points).
+        U : ndarray, shape (N, >= dims)
+            Rows of the Sobol sequence in the unit cube.
+        V_m : float
+            The joint speed bound [rad/s] (unused by bounds without speeds).
+
+        Returns
+        -------
+        dict of ndarray
+            ``p`` (N, 3) workspace points (Cartesian [m] or joint [rad]) and the bound's blocks.
+        """
+        return {"p": engine.workspace.from_unit(U[:, :3])}
+
+    def evaluate(self, engine: BoundsEngine, state: State, Q: NDArray[np.float64],
+                 shared: dict[str, Any] | None) -> NDArray[np.float64]:
+        """The exact value of the bound at each state.
+
+        Parameters
+        ----------
+        engine : BoundsEngine
+            The engine (model, mismatch, disturbance function).
+        state : dict of ndarray
+            ``p`` and the bound's blocks, one row per point.
+        Q : ndarray, shape (N, 3)
+            The joint angles [rad] of ``p``.
+        shared : dict, optional
+            Results shared between the bounds of one batch (same ``p``).
+
+        Returns
+        -------
+        ndarray, shape (N,)
+            The bound's quantity at each point, in its unit (:attr:`Bound.unit`).
+        """
+        raise NotImplementedError(f"{type(self).__name__} does not define evaluate")
+
+    def objective(self, engine: BoundsEngine, nlp: RefinementNLP) -> ca.SX:
+        """Add the bound's blocks and constraints to ``nlp`` and return the objective.
+
+        Parameters
+        ----------
+        engine : BoundsEngine
+            The engine (model, mismatch, disturbance expression).
+        nlp : RefinementNLP
+            The NLP under construction, with the workspace point already in it.
+
+        Returns
+        -------
+        casadi.SX
+            A smooth objective whose extreme (in :attr:`sense`) is the bound, or its square
+            (norms enter squared); see :meth:`objective_scale`.
+        """
+        raise NotImplementedError(f"{type(self).__name__} does not define objective")
+
+    def objective_scale(self, start_value: float) -> float:
+        """The objective at a start whose bound value is ``start_value`` (IPOPT's scaling).
+
+        Parameters
+        ----------
+        start_value : float
+            The bound's value at the start.
+
+        Returns
+        -------
+        float
+            ``start_value ** 2``: the norms enter the objective squared.
+        """
+        return start_value**2
+
+    def aux_start(self, engine: BoundsEngine, state: State, Q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The initial auxiliary unit vector ``u`` of the NLP at one start.
+
+        Parameters
+        ----------
+        engine : BoundsEngine
+            The engine (model).
+        state : dict of ndarray
+            The start, one row per block.
+        Q : ndarray, shape (1, 3)
+            Its joint angles [rad].
+
+        Returns
+        -------
+        ndarray, shape (3,)
+            The extreme eigen- or singular vector at the start.
+        """
+        raise NotImplementedError(f"{type(self).__name__} has no auxiliary vector")
+
+    def project(self, engine: BoundsEngine, st: State, V: float) -> State:
+        """Pull an optimum back into the feasible set (IPOPT may overshoot by its tolerance).
+
+        Parameters
+        ----------
+        engine : BoundsEngine
+            The engine (workspace region, mismatch boxes).
+        st : dict of ndarray
+            One point: ``p`` (3,) and the bound's blocks, 1-d.
+        V : float
+            The joint speed bound [rad/s].
+
+        Returns
+        -------
+        dict of ndarray
+            The same blocks, projected: ``p`` into the workspace region, the rest into their
+            balls, spheres or boxes.
+        """
+        out = dict(st)
+        out["p"] = engine.workspace.region.project(st["p"])
+        return out
+
+
+class MassEigenvalueBound(SampledBound):
+    """beta1 / beta2 of property P1, eq. (4): the extreme eigenvalues of M(q) [kg m^2].
+
+    Refined as ``min / max_{|u| = 1} u^T M u``; one evaluation of M's eigenvalues per batch
+    serves both (``shared["M_eig"]``).
+    """
+
+    #: 0 for lambda_min (beta1), 1 for lambda_max (beta2).
+    which: ClassVar[int] = 0
+
+    def evaluate(self, engine: BoundsEngine, state: State, Q: NDArray[np.float64],
+                 shared: dict[str, Any] | None) -> NDArray[np.float64]:
+        """lambda_min or lambda_max of M(q) [kg m^2] at each point.
+
+        Parameters
+        ----------
+        engine : BoundsEngine
+            The engine (model).
+        state : dict of ndarray
+            ``p`` (unused: Q is given).
+        Q : ndarray, shape (N, 3)
+            Joint angles [rad].
+        shared : dict, optional
+            Holds ``M_eig``, the (lambda_min, lambda_max) pair of the batch, computed once.
+
+        Returns
+        -------
+        ndarray, shape (N,)
+            The eigenvalue [kg m^2].
+        """
+        eig = None if shared is None else shared.get("M_eig")
+        if eig is None:
+            eig = _sym3_extreme_eigenvalues(engine.model.batch("mass_matrix", Q, check=False))
+            if shared is not None:
+                shared["M_eig"] = eig
+        return eig[self.which]
+
+    def objective(self, engine: BoundsEngine, nlp: RefinementNLP) -> ca.SX:
+        """``u^T M(q) u`` over the unit sphere of ``u``.
+
+        Parameters
+        ----------
+        engine : BoundsEngine
+            The engine (unused: the model's functions are in ``nlp``).
+        nlp : RefinementNLP
+            The NLP under construction.
+
+        Returns
+        -------
+        casadi.SX
+            The Rayleigh quotient [kg m^2] (not squared).
+        """
+        u = nlp.add("u", 3, -1.0, 1.0)
+        nlp.norm_le(u, 1.0, equal=True)
+        return ca.dot(u, nlp.functions.mass_matrix(nlp.q) @ u)
+
+    def objective_scale(self, start_value: float) -> float:
+        """The objective at the start: the eigenvalue itself (the Rayleigh quotient is not squared).
+
+        Parameters
+        ----------
+        start_value : float
+            The eigenvalue at the start [kg m^2].
+
+        Returns
+        -------
+        float
+            ``start_value``.
+        """
+        return start_value
+
+    def aux_start(self, engine: BoundsEngine, state: State, Q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The eigenvector of M at the start for the extreme eigenvalue.
+
+        Parameters
+        ----------
+        engine : BoundsEngine
+            The engine (model).
+        state : dict of ndarray
+            The start (unused: Q is given).
+        Q : ndarray, shape (1, 3)
+            Its joint angles [rad].
+
+        Returns
+        -------
+        ndarray, shape (3,)
+            The unit eigenvector.
+        """
+        _, vec = np.linalg.eigh(engine.model.batch("mass_matrix", Q, check=False)[0])
+        return vec[:, 0 if self.which == 0 else -1]
+
+
+class Beta1(MassEigenvalueBound):
+    """beta1 = min_q lambda_min(M(q)) [kg m^2], property P1, eq. (4)."""
+
+    name = "beta1"
+    sense = "min"
+    which = 0
+
+
+class Beta2(MassEigenvalueBound):
+    """beta2 = max_q lambda_max(M(q)) [kg m^2], property P1, eq. (4)."""
+
+    name = "beta2"
+    which = 1
+
+
+class GravityBound(SampledBound):
+    """K_G = max_q ||G(q)|| [N m], eq. (5)."""
+
+    name = "K_G"
+
+    def evaluate(self, engine: BoundsEngine, state: State, Q: NDArray[np.float64],
+                 shared: dict[str, Any] | None) -> NDArray[np.float64]:
+        """||G(q)|| [N m] at each point.
+
+        Parameters
+        ----------
+        engine : BoundsEngine
+            The engine (model).
+        state : dict of ndarray
+            ``p`` (unused: Q is given).
+        Q : ndarray, shape (N, 3)
+            Joint angles [rad].
+        shared : dict, optional
+            Unused.
+
+        Returns
+        -------
+        ndarray, shape (N,)
+            The Euclidean norm of the gravity torque [N m].
+        """
+        return np.linalg.norm(engine.model.batch("gravity", Q, check=False), axis=1)
+
+    def objective(self, engine: BoundsEngine, nlp: RefinementNLP) -> ca.SX:
+        """``||G(q)||^2``.
+
+        Parameters
+        ----------
+        engine : BoundsEngine
+            The engine (unused).
+        nlp : RefinementNLP
+            The NLP under construction.
+
+        Returns
+        -------
+        casadi.SX
+            The squared norm [N^2 m^2].
+        """
+        return ca.sumsqr(nlp.functions.gravity(nlp.q))
+
+
+class CoriolisBound(SampledBound):
+    """``max ||C(q, v)||_2`` over a sphere of speeds v: K_c (unit v) and mu (||v|| = V_m).
+
+    Refined as ``max_{|u| = 1} |C(q, v) u|^2`` with v on its sphere.
+    """
+
+    def _speeds(self, U: NDArray[np.float64], V_m: float) -> NDArray[np.float64]:
+        raise NotImplementedError
+
+    def _radius2(self, V: ca.SX) -> ca.SX | float:
+        raise NotImplementedError
+
+    def decode(self, engine: BoundsEngine, U: NDArray[np.float64], V_m: float) -> State:
+        """Workspace points and speeds on the bound's sphere.
+
+        Parameters
+        ----------
+        engine : BoundsEngine
+            The engine (workspace).
+        U : ndarray, shape (N, >= dims)
+            Unit-cube rows.
+        V_m : float
+            The joint speed bound [rad/s].
+
+        Returns
+        -------
+        dict of ndarray
+            ``p`` (N, 3) and the speed block (N, 3) [rad/s].
+        """
+        st = super().decode(engine, U, V_m)
+        st[self.blocks[0]] = self._speeds(U, V_m)
+        return st
+
+    def objective(self, engine: BoundsEngine, nlp: RefinementNLP) -> ca.SX:
+        """``|C(q, v) u|^2`` with v on its sphere and u on the unit sphere.
+
+        Parameters
+        ----------
+        engine : BoundsEngine
+            The engine (unused).
+        nlp : RefinementNLP
+            The NLP under construction.
+
+        Returns
+        -------
+        casadi.SX
+            The squared norm [N^2 m^2 s^2/rad^2 for unit v; N^2 m^2 for mu].
+        """
+        vel = nlp.add(self.blocks[0], 3, -ca.inf, ca.inf)
+        u = nlp.add("u", 3, -1.0, 1.0)
+        nlp.norm_le(vel, self._radius2(nlp.V), equal=True)
+        nlp.norm_le(u, 1.0, equal=True)
+        return ca.sumsqr(nlp.functions.coriolis_matrix(nlp.q, vel) @ u)
+
+    def aux_start(self, engine: BoundsEngine, state: State, Q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The leading right singular vector of C(q, v) at the start.
+
+        Parameters
+        ----------
+        engine : BoundsEngine
+            The engine (model).
+        state : dict of ndarray
+            The start, with its speed block.
+        Q : ndarray, shape (1, 3)
+            Its joint angles [rad].
+
+        Returns
+        -------
+        ndarray, shape (3,)
+            The unit singular vector.
+        """
+        C = engine.model.batch("coriolis_matrix", Q, state[self.blocks[0]], check=False)[0]
+        return np.linalg.svd(C)[2][0]
+
+
+class CoriolisGain(CoriolisBound):
+    """K_c = max ||C(q, qd)||_2 / ||qd|| [kg m^2], property P2, eq. (5): unit speed directions."""
+
+    name = "K_c"
+    blocks = ("v",)
+    dims = 5
+
+    def _speeds(self, U: NDArray[np.float64], V_m: float) -> NDArray[np.float64]:
+        return _sphere(U[:, 3:5])
+
+    def _radius2(self, V: ca.SX) -> ca.SX | float:
+        return 1.0
+
+    def evaluate(self, engine: BoundsEngine, state: State, Q: NDArray[np.float64],
+                 shared: dict[str, Any] | None) -> NDArray[np.float64]:
+        """||C(q, v)||_2 for unit v (normalised here) at each point.
+
+        Parameters
+        ----------
+        engine : BoundsEngine
+            The engine (model).
+        state : dict of ndarray
+            ``v`` (N, 3) speed directions (any non-zero length).
+        Q : ndarray, shape (N, 3)
+            Joint angles [rad].
+        shared : dict, optional
+            Unused.
+
+        Returns
+        -------
+        ndarray, shape (N,)
+            The spectral norm [kg m^2].
+        """
+        v = state["v"] / np.linalg.norm(state["v"], axis=1, keepdims=True)
+        return _spectral_norm(engine.model.batch("coriolis_matrix", Q, v, check=False))
+
+    def project(self, engine: BoundsEngine, st: State, V: float) -> State:
+        """The point into the workspace and v onto the unit sphere.
+
+        Parameters
+        ----------
+        engine : BoundsEngine
+            The engine (workspace region).
+        st : dict of ndarray
+            One point: ``p`` and ``v``, 1-d.
+        V : float
+            The joint speed bound [rad/s] (unused).
+
+        Returns
+        -------
+        dict of ndarray
+            The projected point.
+        """
+        out = super().project(engine, st, V)
+        n = np.linalg.norm(st["v"])
+        out["v"] = st["v"] / n if n > 0 else np.array([1.0, 0.0, 0.0])
+        return out
+
+
+class CoriolisSpeedBound(CoriolisBound):
+    """mu = max ||C(q, qd)||_2 over ||qd|| <= V_m [N m], the theorem's mu: speeds on ||qd|| = V_m.
+
+    ``||C(q, s v)|| = s ||C(q, v)||``, so the maximum lies on the sphere.
+    """
+
+    name = "mu"
+    blocks = ("qd",)
+    dims = 6
+
+    def _speeds(self, U: NDArray[np.float64], V_m: float) -> NDArray[np.float64]:
+        return V_m * _sphere(U[:, 4:6])
+
+    def _radius2(self, V: ca.SX) -> ca.SX | float:
+        return V**2
+
+    def evaluate(self, engine: BoundsEngine, state: State, Q: NDArray[np.float64],
+                 shared: dict[str, Any] | None) -> NDArray[np.float64]:
+        """||C(q, qd)||_2 at each point.
+
+        Parameters
+        ----------
+        engine : BoundsEngine
+            The engine (model).
+        state : dict of ndarray
+            ``qd`` (N, 3) joint speeds [rad/s].
+        Q : ndarray, shape (N, 3)
+            Joint angles [rad].
+        shared : dict, optional
+            Unused.
+
+        Returns
+        -------
+        ndarray, shape (N,)
+            The spectral norm [N m].
+        """
+        return _spectral_norm(engine.model.batch("coriolis_matrix", Q, state["qd"], check=False))
+
+    def project(self, engine: BoundsEngine, st: State, V: float) -> State:
+        """The point into the workspace and qd into the ball ``||qd|| <= V``.
+
+        Parameters
+        ----------
+        engine : BoundsEngine
+            The engine (workspace region).
+        st : dict of ndarray
+            One point: ``p`` and ``qd``, 1-d.
+        V : float
+            The joint speed bound [rad/s].
+
+        Returns
+        -------
+        dict of ndarray
+            The projected point.
+        """
+        out = super().project(engine, st, V)
+        out["qd"] = _clip_ball(st["qd"], V)
+        return out
+
+
+class DisturbanceBound(SampledBound):
+    """l_d = max ||d|| of eq. (3) [N m], Assumption 2, eq. (8) (see the module docstring).
+
+    The state: ``qd`` in the ball ``||qd|| <= V_m`` (d is not homogeneous in qd, its
+    maximum may lie inside); the mismatch parameters ``theta`` at the vertices of their box
+    for sampling (anywhere in it for the refinement); ``a`` the torque (at the vertices of
+    the torque box) or the acceleration (on the sphere of its bound); the Coulomb term ``c``
+    at the vertices of its box; ``w`` the external disturbance on the sphere of its bound.
+    """
+
+    name = "l_d"
+    blocks = ("qd", "theta", "a", "c", "w")
+    dims = 21
+    starts = _STARTS_L_D
+
+    def decode(self, engine: BoundsEngine, U: NDArray[np.float64], V_m: float) -> State:
+        """Workspace points, speeds in the ball, and the mismatch, torque and disturbance variables.
+
+        Parameters
+        ----------
+        engine : BoundsEngine
+            The engine (workspace, mismatch, torque limit).
+        U : ndarray, shape (N, >= 21)
+            Unit-cube rows.
+        V_m : float
+            The joint speed bound [rad/s].
+
+        Returns
+        -------
+        dict of ndarray
+            ``p``, ``qd`` [rad/s], ``theta`` (N, 6) mismatch parameters, ``a`` [N m or
+            rad/s^2], ``c`` [N m], ``w`` [N m].
+        """
+        mm = engine.mismatch
+        st = super().decode(engine, U, V_m)
+        st["qd"] = (V_m * np.cbrt(U[:, 3]))[:, None] * _sphere(U[:, 4:6])
+        lo, hi = engine._box
+        st["theta"] = np.where(U[:, 6:12] < 0.5, lo, hi)
+        if engine.torque_mode:
+            st["a"] = engine.model.params.torque_limit * _vertex(U[:, 12:15])
+        else:
+            st["a"] = float(mm.acceleration_bound) * _sphere(U[:, 12:14])
+        st["c"] = mm.coulomb_friction * _vertex(U[:, 15:18])
+        st["w"] = mm.disturbance_bound * _sphere(U[:, 18:20])
+        return st
+
+    def evaluate(self, engine: BoundsEngine, state: State, Q: NDArray[np.float64],
+                 shared: dict[str, Any] | None) -> NDArray[np.float64]:
+        """||d|| of eq. (3) [N m] at each point.
+
+        Parameters
+        ----------
+        engine : BoundsEngine
+            The engine (its compiled disturbance function).
+        state : dict of ndarray
+            ``qd``, ``theta``, ``a``, ``c``, ``w``, one row per point.
+        Q : ndarray, shape (N, 3)
+            Joint angles [rad].
+        shared : dict, optional
+            Unused.
+
+        Returns
+        -------
+        ndarray, shape (N,)
+            The norm of the lumped disturbance [N m].
+        """
+        d = engine._disturbance(Q, state["qd"], state["theta"], state["a"], state["c"], state["w"])
+        return np.linalg.norm(d, axis=1)
+
+    def objective(self, engine: BoundsEngine, nlp: RefinementNLP) -> ca.SX:
+        """``||d||^2`` over the speed ball and the mismatch, torque and disturbance sets.
+
+        Parameters
+        ----------
+        engine : BoundsEngine
+            The engine (mismatch, torque limit, disturbance expression).
+        nlp : RefinementNLP
+            The NLP under construction.
+
+        Returns
+        -------
+        casadi.SX
+            The squared norm [N^2 m^2].
+        """
+        mm = engine.mismatch
+        qd = nlp.add("qd", 3, -ca.inf, ca.inf)
+        nlp.norm_le(qd, nlp.V**2)
+        lo, hi = engine._box
+        th = nlp.add("theta", 6, lo, hi)
+        if engine.torque_mode:
+            tl = engine.model.params.torque_limit
+            a = nlp.add("a", 3, -tl, tl)
+        else:
+            a = nlp.add("a", 3, -ca.inf, ca.inf)
+            nlp.norm_le(a, float(mm.acceleration_bound) ** 2, equal=True)  # d is affine in a
+        c = nlp.add("c", 3, -mm.coulomb_friction, mm.coulomb_friction)
+        w = nlp.add("w", 3, -ca.inf, ca.inf)
+        nlp.norm_le(w, mm.disturbance_bound**2, equal=mm.disturbance_bound > 0)  # and in w
+        return ca.sumsqr(engine._d_expr(nlp.q, qd, th, a, c, w))
+
+    def project(self, engine: BoundsEngine, st: State, V: float) -> State:
+        """Every block into its set: qd into its ball, theta, a (torque), c into their boxes, w into its ball.
+
+        Parameters
+        ----------
+        engine : BoundsEngine
+            The engine (workspace region, mismatch, torque limit).
+        st : dict of ndarray
+            One point: ``p``, ``qd``, ``theta``, ``a``, ``c``, ``w``, 1-d.
+        V : float
+            The joint speed bound [rad/s].
+
+        Returns
+        -------
+        dict of ndarray
+            The projected point.
+        """
+        mm = engine.mismatch
+        out = super().project(engine, st, V)
+        out["qd"] = _clip_ball(st["qd"], V)
+        out["theta"] = np.clip(st["theta"], *engine._box)
+        if engine.torque_mode:
+            tl = engine.model.params.torque_limit
+            out["a"] = np.clip(st["a"], -tl, tl)
+        else:
+            out["a"] = _clip_ball(st["a"], float(mm.acceleration_bound))
+        out["c"] = np.clip(st["c"], -mm.coulomb_friction, mm.coulomb_friction)
+        out["w"] = _clip_ball(st["w"], mm.disturbance_bound)
+        return out
+
+
+#: The sampled bounds by name, in the order of :data:`BOUND_NAMES` (V_m and alpha come from the
+#: trajectory: :func:`speed_bound`, :func:`alpha_bound`).
+SAMPLED_BOUNDS: dict[str, SampledBound] = {
+    b.name: b for b in (Beta1(), Beta2(), CoriolisGain(), GravityBound(), CoriolisSpeedBound(), DisturbanceBound())}
+
+
+def sampled_bound(name: str) -> SampledBound:
+    """The sampled bound called ``name``.
+
+    Parameters
+    ----------
+    name : str
+        One of beta1, beta2, K_c, K_G, mu, l_d.
+
+    Returns
+    -------
+    SampledBound
+
+    Raises
+    ------
+    ConfigError
+        For any other name.
+    """
+    try:
+        return SAMPLED_BOUNDS[name]
+    except (KeyError, TypeError):
+        raise ConfigError(f"unknown bound {name!r} (known: {', '.join(SAMPLED_BOUNDS)})") from None
+
+
+# ---------------------------------------------------------------------------- the engine
+#: The argmax keys of the state blocks (``theta`` is reported as ``params``, ``a`` as ``tau`` or
+#: ``qdd``, by :meth:`BoundsEngine.state_of` read back).
+_ARGMAX_KEYS = {"v": "qd_direction", "qd": "qd", "c": "coulomb", "w": "w_ext"}
 
 
 class BoundsEngine:
@@ -393,6 +1140,9 @@ class BoundsEngine:
 
     Built once, it caches the batched functions and the IPOPT solvers, so that repeated
     computations (e.g. l_d at several V_m for the envelope of the certificate) are cheap.
+    What is particular to each bound (its variables, sampling, objective, projection) is
+    in its :class:`SampledBound` class (:data:`SAMPLED_BOUNDS`); the engine runs the same
+    sampling and refinement for all.
 
     Parameters
     ----------
@@ -420,14 +1170,7 @@ class BoundsEngine:
         self.workspace = workspace if workspace is not None else Workspace.default()
         self.mismatch = mismatch if mismatch is not None else Mismatch.default()
         self._box = self.mismatch.parameter_box(model.params)
-        self._specs = {
-            "beta1": _Spec("beta1", "min", (), 3),
-            "beta2": _Spec("beta2", "max", (), 3),
-            "K_c": _Spec("K_c", "max", ("v",), 5),
-            "K_G": _Spec("K_G", "max", (), 3),
-            "mu": _Spec("mu", "max", ("qd",), 6),
-            "l_d": _Spec("l_d", "max", ("qd", "theta", "a", "c", "w"), 21),
-        }
+        self._nlps: dict[str, tuple[ca.Function, dict[str, Any]]] = {}
         self._d_fun: ca.Function | None = None
         self._d_mapped: dict[int, ca.Function] = {}
 
@@ -478,30 +1221,6 @@ class BoundsEngine:
         return fn
 
     # ------------------------------------------------------------ states
-    def _decode(self, U: NDArray[np.float64], V_m: float, name: str) -> dict[str, NDArray[np.float64]]:
-        """Unit-cube rows to the states of bound ``name``: p, and v (unit), qd, theta, a, c, w.
-
-        mu: speeds on the sphere ``||qd|| = V_m`` (C is linear in qd); l_d: in the ball
-        (d is not homogeneous in qd, its maximum may lie inside).
-        """
-        mm = self.mismatch
-        st = {"p": self.workspace.from_unit(U[:, :3])}
-        if name == "K_c":
-            st["v"] = _sphere(U[:, 3:5])
-        elif name == "mu":
-            st["qd"] = V_m * _sphere(U[:, 4:6])
-        elif name == "l_d":
-            st["qd"] = (V_m * np.cbrt(U[:, 3]))[:, None] * _sphere(U[:, 4:6])
-            lo, hi = self._box
-            st["theta"] = np.where(U[:, 6:12] < 0.5, lo, hi)
-            if self.torque_mode:
-                st["a"] = self.model.params.torque_limit * _vertex(U[:, 12:15])
-            else:
-                st["a"] = float(mm.acceleration_bound) * _sphere(U[:, 12:14])
-            st["c"] = mm.coulomb_friction * _vertex(U[:, 15:18])
-            st["w"] = mm.disturbance_bound * _sphere(U[:, 18:20])
-        return st
-
     def evaluate(self, name: str, state: dict[str, NDArray[np.float64]],
                  Q: NDArray[np.float64] | None = None,
                  shared: dict[str, Any] | None = None) -> NDArray[np.float64]:
@@ -512,44 +1231,31 @@ class BoundsEngine:
         name : str
             One of beta1, beta2, K_c, K_G, mu, l_d.
         state : dict of ndarray
-            ``p`` (N, 3) workspace points and the blocks the bound needs
-            (``v`` unit speed directions for K_c; ``qd``; ``theta``, ``a``, ``c``, ``w`` for l_d).
+            ``p`` (N, 3) workspace points (Cartesian [m] or joint [rad]) and the blocks the
+            bound needs (``v`` unit speed directions for K_c; ``qd`` [rad/s]; ``theta``,
+            ``a``, ``c``, ``w`` for l_d).
         Q : ndarray, optional
-            The joint angles of ``p`` when already known (validated).
+            The joint angles [rad] of ``p`` when already known (validated).
         shared : dict, optional
             Results shared between the bounds of one batch (same ``p``): M's extreme
             eigenvalues serve beta1 and beta2 from one evaluation.
 
         Returns
         -------
-        ndarray
+        ndarray, shape (N,)
+            The bound's quantity at each state, in the bound's unit.
 
         Raises
         ------
+        ConfigError
+            For an unknown bound name.
         WorkspaceError
             If a point is unreachable or near a singularity.
         """
-        m = self.model
+        bound = sampled_bound(name)
         if Q is None:
-            Q = self.workspace.joint_angles(m, state["p"])
-        if name in ("beta1", "beta2"):
-            eig = None if shared is None else shared.get("M_eig")
-            if eig is None:
-                eig = _sym3_extreme_eigenvalues(m.batch("mass_matrix", Q, check=False))
-                if shared is not None:
-                    shared["M_eig"] = eig
-            return eig[0] if name == "beta1" else eig[1]
-        if name == "K_G":
-            return np.linalg.norm(m.batch("gravity", Q, check=False), axis=1)
-        if name == "K_c":
-            v = state["v"] / np.linalg.norm(state["v"], axis=1, keepdims=True)
-            return _spectral_norm(m.batch("coriolis_matrix", Q, v, check=False))
-        if name == "mu":
-            return _spectral_norm(m.batch("coriolis_matrix", Q, state["qd"], check=False))
-        if name == "l_d":
-            d = self._disturbance(Q, state["qd"], state["theta"], state["a"], state["c"], state["w"])
-            return np.linalg.norm(d, axis=1)
-        raise ValueError(f"unknown bound {name!r}")
+            Q = self.workspace.joint_angles(self.model, state["p"])
+        return bound.evaluate(self, state, Q, shared)
 
     # ------------------------------------------------------------ sampling
     def sample(self, names: Sequence[str], n: int, *, V_m: float | None = None, seed: int = 0,
@@ -576,11 +1282,12 @@ class BoundsEngine:
         """
         if n < 1:
             raise ConfigError(f"the number of samples must be >= 1, got {n}")
-        if any(self._specs[k].blocks and "qd" in self._specs[k].blocks for k in names) and V_m is None:
+        bounds = {k: sampled_bound(k) for k in names}
+        if any(b.needs_speed for b in bounds.values()) and V_m is None:
             raise ConfigError("mu and l_d need the joint speed bound V_m")
-        dim = max(self._specs[k].dims for k in names)
+        dim = max(b.dims for b in bounds.values())
         marks = sorted({c for c in checkpoints if c < n} | {n})
-        sign = {k: (1.0 if self._specs[k].sense == "max" else -1.0) for k in names}
+        sign = {k: (1.0 if b.sense == "max" else -1.0) for k, b in bounds.items()}
         best = {k: -math.inf for k in names}
         record: dict[str, list[tuple[str, float]]] = {k: [] for k in names}
         pool: dict[str, tuple[NDArray[np.float64], NDArray[np.float64]]] = {
@@ -590,9 +1297,9 @@ class BoundsEngine:
         for U in sobol_chunks(dim, n, _CHUNK, seed=seed):
             Q = self.workspace.joint_angles(self.model, self.workspace.from_unit(U[:, :3]))
             shared: dict[str, Any] = {}
-            for k in names:
-                st = self._decode(U, V_m if V_m is not None else 1.0, k)
-                vals = sign[k] * self.evaluate(k, st, Q, shared)
+            for k, bound in bounds.items():
+                st = bound.decode(self, U, V_m if V_m is not None else 1.0)
+                vals = sign[k] * bound.evaluate(self, st, Q, shared)
                 if not np.all(np.isfinite(vals)):
                     i = int(np.argmax(~np.isfinite(vals)))
                     raise WorkspaceError(f"{k}: not finite at sample {done + i} (p = {st['p'][i]})", index=done + i)
@@ -619,84 +1326,25 @@ class BoundsEngine:
 
     # ------------------------------------------------------------ refinement
     def _nlp(self, name: str) -> tuple[ca.Function, dict[str, Any]]:
-        spec = self._specs[name]
-        if spec.nlp is not None:
-            return spec.nlp, spec.nlp_meta
-        reg = self.workspace.region
-        p = ca.SX.sym("p", 3)
-        q = self.workspace.q_expr(self.model, p)
-        f = self.model.functions
-        V = ca.SX.sym("V")  # the speed bound, a parameter
-        blocks: dict[str, ca.SX] = {"p": p}
-        lbx, ubx = [list(b) for b in reg.variable_bounds()]
-        g_list, lbg, ubg = (list(x) for x in reg.constraints(p))
-
-        def add(key: str, size: int, lo: float | Sequence[float], hi: float | Sequence[float]) -> ca.SX:
-            s = ca.SX.sym(key, size)
-            blocks[key] = s
-            lbx.extend(np.broadcast_to(lo, (size,)).tolist())
-            ubx.extend(np.broadcast_to(hi, (size,)).tolist())
-            return s
-
-        def norm_le(s: ca.SX, r2: ca.SX | float, equal: bool = False) -> None:
-            # ||s||^2 <= r2, or = r2 where the objective is homogeneous in s: its maximum is
-            # on the sphere, and the equality keeps IPOPT away from the saddle at s = 0.
-            g_list.append(ca.sumsqr(s) - r2)
-            lbg.append(0.0 if equal else -ca.inf)
-            ubg.append(0.0)
-
-        if name in ("beta1", "beta2"):
-            wv = add("u", 3, -1.0, 1.0)
-            obj = ca.dot(wv, f.mass_matrix(q) @ wv)
-            norm_le(wv, 1.0, equal=True)
-        elif name == "K_G":
-            obj = ca.sumsqr(f.gravity(q))
-        elif name in ("K_c", "mu"):
-            key = "v" if name == "K_c" else "qd"
-            vel = add(key, 3, -ca.inf, ca.inf)
-            wv = add("u", 3, -1.0, 1.0)
-            norm_le(vel, 1.0 if name == "K_c" else V**2, equal=True)
-            norm_le(wv, 1.0, equal=True)
-            obj = ca.sumsqr(f.coriolis_matrix(q, vel) @ wv)
-        elif name == "l_d":
-            mm = self.mismatch
-            qd = add("qd", 3, -ca.inf, ca.inf)
-            norm_le(qd, V**2)
-            lo, hi = self._box
-            th = add("theta", 6, lo, hi)
-            if self.torque_mode:
-                tl = self.model.params.torque_limit
-                a = add("a", 3, -tl, tl)
-            else:
-                a = add("a", 3, -ca.inf, ca.inf)
-                norm_le(a, float(mm.acceleration_bound) ** 2, equal=True)  # d is affine in a
-            c = add("c", 3, -mm.coulomb_friction, mm.coulomb_friction)
-            w = add("w", 3, -ca.inf, ca.inf)
-            norm_le(w, mm.disturbance_bound**2, equal=mm.disturbance_bound > 0)  # and in w
-            obj = ca.sumsqr(self._d_expr(q, qd, th, a, c, w))
-        else:
-            raise ValueError(f"unknown bound {name!r}")
-        z = ca.vertcat(*blocks.values())
-        sense = -1.0 if spec.sense == "max" else 1.0
+        """The refinement solver of bound ``name`` and its boxes (built once per engine)."""
+        cached = self._nlps.get(name)
+        if cached is not None:
+            return cached
+        bound = sampled_bound(name)
+        nlp = RefinementNLP(self)
+        obj = bound.objective(self, nlp)
+        z = ca.vertcat(*nlp.blocks.values())
+        sense = -1.0 if bound.sense == "max" else 1.0
         scale = ca.SX.sym("scale")  # the objective at the start: IPOPT works on O(1) numbers
-        prob = {"x": z, "f": ca.cse(sense * obj / scale), "p": ca.vertcat(V, scale), "g": ca.vertcat(*g_list) if g_list else ca.SX(0, 1)}
+        prob = {"x": z, "f": ca.cse(sense * obj / scale), "p": ca.vertcat(nlp.V, scale),
+                "g": ca.vertcat(*nlp.g) if nlp.g else ca.SX(0, 1)}
         solver = ca.nlpsol(f"refine_{name}", "ipopt", prob, _IPOPT)
         if self.compiled_refinement:
             solver = _compiled_solver(solver, f"refine_{name}")
-        sizes = {k: int(v.numel()) for k, v in blocks.items()}
-        meta = {"sizes": sizes, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
-        spec.nlp, spec.nlp_meta = solver, meta
+        sizes = {k: int(v.numel()) for k, v in nlp.blocks.items()}
+        meta = {"sizes": sizes, "lbx": nlp.lbx, "ubx": nlp.ubx, "lbg": nlp.lbg, "ubg": nlp.ubg}
+        self._nlps[name] = (solver, meta)
         return solver, meta
-
-    def _aux_start(self, name: str, state: dict[str, NDArray[np.float64]], Q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Initial unit vector u of the NLP: the extreme eigen-/singular vector at the start."""
-        m = self.model
-        if name in ("beta1", "beta2"):
-            lam, vec = np.linalg.eigh(m.batch("mass_matrix", Q, check=False)[0])
-            return vec[:, 0 if name == "beta1" else -1]
-        vel = state["v" if name == "K_c" else "qd"]
-        C = m.batch("coriolis_matrix", Q, vel, check=False)[0]
-        return np.linalg.svd(C)[2][0]
 
     def refine(self, name: str, starts: Sequence[dict[str, NDArray[np.float64]]], *,
                V_m: float | None = None) -> list[tuple[float, dict[str, NDArray[np.float64]]]]:
@@ -713,21 +1361,22 @@ class BoundsEngine:
         list of (value, state)
             For each start, the exact value at the projected optimum and that state.
         """
+        bound = sampled_bound(name)
         solver, meta = self._nlp(name)
         V = float(V_m) if V_m is not None else 1.0
         results = []
         for start in starts:
-            st = {k: np.atleast_2d(v)[:1] for k, v in self._project(
-                {k: np.atleast_2d(v)[0] for k, v in start.items()}, V).items()}
+            st = {k: np.atleast_2d(v)[:1] for k, v in bound.project(
+                self, {k: np.atleast_2d(v)[0] for k, v in start.items()}, V).items()}
             Q = self.workspace.joint_angles(self.model, st["p"])
             parts = []
             for key in meta["sizes"]:
                 if key == "u":
-                    parts.append(self._aux_start(name, st, Q))
+                    parts.append(bound.aux_start(self, st, Q))
                 else:
                     parts.append(st[key][0])
-            start_value = float(self.evaluate(name, st, Q)[0])
-            obj_scale = start_value if name in ("beta1", "beta2") else start_value**2
+            start_value = float(bound.evaluate(self, st, Q, None)[0])
+            obj_scale = bound.objective_scale(start_value)
             x0 = np.concatenate(parts)
             sol = run_solver(lambda: solver(x0=x0, p=[V, max(obj_scale, 1e-300)], lbx=meta["lbx"],
                                             ubx=meta["ubx"], lbg=meta["lbg"], ubg=meta["ubg"]), solver.stats)
@@ -740,7 +1389,7 @@ class BoundsEngine:
                 new[key] = z[i:i + size]
                 i += size
             new.pop("u", None)
-            new = self._project(new, V)
+            new = bound.project(self, new, V)
             try:
                 val = float(self.evaluate(name, {k: v[None, :] for k, v in new.items()})[0])
             except WorkspaceError:
@@ -750,27 +1399,6 @@ class BoundsEngine:
             if math.isfinite(val):
                 results.append((val, new))
         return results
-
-    def _project(self, st: dict[str, NDArray[np.float64]], V: float) -> dict[str, NDArray[np.float64]]:
-        """Pull an optimum back into the feasible set (IPOPT may overshoot by its tolerance)."""
-        mm = self.mismatch
-        out = dict(st)
-        out["p"] = self.workspace.region.project(st["p"])
-        if "v" in st:
-            n = np.linalg.norm(st["v"])
-            out["v"] = st["v"] / n if n > 0 else np.array([1.0, 0.0, 0.0])
-        if "qd" in st:
-            out["qd"] = _clip_ball(st["qd"], V)
-        if "theta" in st:
-            out["theta"] = np.clip(st["theta"], *self._box)
-            if self.torque_mode:
-                tl = self.model.params.torque_limit
-                out["a"] = np.clip(st["a"], -tl, tl)
-            else:
-                out["a"] = _clip_ball(st["a"], float(mm.acceleration_bound))
-            out["c"] = np.clip(st["c"], -mm.coulomb_friction, mm.coulomb_friction)
-            out["w"] = _clip_ball(st["w"], mm.disturbance_bound)
-        return out
 
     # ------------------------------------------------------------ one bound, start to end
     def compute(self, names: Sequence[str], samples: int = 10**6, *, V_m: float | None = None,
@@ -795,8 +1423,8 @@ class BoundsEngine:
         show_progress : bool, optional
             Progress on stderr; default when stderr is a terminal.
         starts : int, optional
-            Number of well separated best samples the refinement starts from (default 3;
-            6 for l_d).
+            Number of well separated best samples the refinement starts from (default
+            :attr:`SampledBound.starts`: 3; 6 for l_d).
         extra_starts : mapping, optional
             More starting points per bound, as reported argmax dicts (e.g. the optimum
             found for another V_m, whose speeds are then scaled to ``V_m``).
@@ -809,45 +1437,38 @@ class BoundsEngine:
         sampled = self.sample(names, samples, V_m=V_m, seed=seed, show_progress=show_progress)
         out = {}
         for k in names:
+            bound = sampled_bound(k)
             record, pool = sampled[k]
-            sign = 1.0 if self._specs[k].sense == "max" else -1.0
+            sign = 1.0 if bound.sense == "max" else -1.0
             best_val, best_u = pool[0]
-            best_state = {key: v[0] for key, v in self._decode(best_u[None, :], V_m or 1.0, k).items()}
+            best_state = {key: v[0] for key, v in bound.decode(self, best_u[None, :], V_m or 1.0).items()}
             conv = list(record)
             if refine:
-                k_starts = starts if starts is not None else (_STARTS_L_D if k == "l_d" else _STARTS)
-                rows = [u[: self._specs[k].dims] for _, u in pool]
-                begin = [self._decode(u[None, :], V_m or 1.0, k) for u in _separated(rows, k_starts)]
+                k_starts = starts if starts is not None else bound.starts
+                rows = [u[: bound.dims] for _, u in pool]
+                begin = [bound.decode(self, u[None, :], V_m or 1.0) for u in _separated(rows, k_starts)]
                 begin += [self.state_of(a, V_m) for a in (extra_starts or {}).get(k, ())]
                 for val, st in self.refine(k, begin, V_m=V_m):
                     if sign * val > sign * best_val:
                         best_val, best_state = val, st
                 conv.append(("refined", best_val))
-            out[k] = Bound(k, float(best_val), self._argmax(k, best_state), tuple(conv), _UNITS[k])
+            out[k] = Bound(k, float(best_val), self._argmax(bound, best_state), tuple(conv), _UNITS[k])
         return out
 
-    def _argmax(self, name: str, st: dict[str, NDArray[np.float64]]) -> dict[str, Any]:
-        needed = {"beta1": (), "beta2": (), "K_G": (), "K_c": ("v",), "mu": ("qd",),
-                  "l_d": ("qd", "theta", "a", "c", "w")}[name]
+    def _argmax(self, bound: SampledBound, st: dict[str, NDArray[np.float64]]) -> dict[str, Any]:
         p = np.asarray(st["p"], dtype=float)
         q = self.workspace.joint_angles(self.model, p[None, :])[0]
         out: dict[str, Any] = {"q": q.tolist()}
         if self.workspace.space == "cartesian":
             out["x"] = p.tolist()
-        for key in needed:
+        for key in bound.blocks:
             v = np.asarray(st[key], dtype=float)
-            if key == "v":
-                out["qd_direction"] = v.tolist()
-            elif key == "theta":
+            if key == "theta":
                 out["params"] = dict(zip(self.mismatch.parameter_names, v.tolist()))
             elif key == "a":
                 out["tau" if self.torque_mode else "qdd"] = v.tolist()
-            elif key == "c":
-                out["coulomb"] = v.tolist()
-            elif key == "w":
-                out["w_ext"] = v.tolist()
             else:
-                out[key] = v.tolist()
+                out[_ARGMAX_KEYS[key]] = v.tolist()
         return out
 
     def state_of(self, argmax: Mapping[str, Any], V_m: float | None = None) -> dict[str, NDArray[np.float64]]:
@@ -864,7 +1485,7 @@ class BoundsEngine:
         """
         p = np.asarray(argmax.get("x", argmax["q"]), dtype=float)
         st: dict[str, NDArray[np.float64]] = {"p": p[None, :]}
-        keys = {"qd_direction": "v", "qd": "qd", "tau": "a", "qdd": "a", "coulomb": "c", "w_ext": "w"}
+        keys = {**{v: k for k, v in _ARGMAX_KEYS.items()}, "tau": "a", "qdd": "a"}
         for src, dst in keys.items():
             if src in argmax:
                 st[dst] = np.asarray(argmax[src], dtype=float)[None, :]

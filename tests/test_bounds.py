@@ -244,3 +244,58 @@ def test_compiled_refinement_equals_interpreted(model: DeltaModel, engine: Bound
         assert ref.convergence[-1][0] == got[k].convergence[-1][0] == "refined"
         assert got[k].value == pytest.approx(ref.value, rel=1e-9)
         assert eng.value_at(k, got[k].argmax) == pytest.approx(got[k].value, rel=1e-10)
+
+
+@pytest.mark.parametrize("name", ["beta1", "beta2", "K_c", "K_G", "mu", "l_d"])
+def test_each_bound_class_agrees_with_itself_and_the_grid_wrappers(model: DeltaModel, engine: BoundsEngine,
+                                                                   name: str) -> None:
+    """A bound class's decoding, exact evaluation and refinement objective describe one quantity.
+
+    At sampled states (with the class's own auxiliary start ``u``), the NLP objective it builds
+    equals ``objective_scale(evaluate(...))``, and ``evaluate`` equals the per-point numpy
+    wrappers (eigvalsh, norm of G, 2-norm of C; l_d is checked separately above). Tolerance
+    1e-10 relative: the same quantities through different arithmetic (measured ~1e-15).
+    """
+    import casadi as ca
+
+    from delta_ctrl.bounds import BOUND_NAMES, SAMPLED_BOUNDS, RefinementNLP, sampled_bound
+
+    assert list(SAMPLED_BOUNDS) == [n for n in BOUND_NAMES if n not in ("V_m", "alpha")]
+    bound = sampled_bound(name)
+    assert bound.name == name
+    U = np.random.default_rng(3).random((5, bound.dims))
+    states = bound.decode(engine, U, V_M)
+    assert set(states) == {"p", *bound.blocks}
+    nlp = RefinementNLP(engine)
+    expr = bound.objective(engine, nlp)  # adds the bound's blocks
+    obj = ca.Function("obj", [ca.vertcat(*nlp.blocks.values()), nlp.V], [expr])
+    values = engine.evaluate(name, states)
+    for i in range(len(U)):
+        st = {k: v[i:i + 1] for k, v in states.items()}
+        Q = engine.workspace.joint_angles(model, st["p"])
+        x0 = np.concatenate([bound.aux_start(engine, st, Q) if k == "u" else st[k][0] for k in nlp.blocks])
+        assert float(obj(x0, V_M)) == pytest.approx(bound.objective_scale(values[i]), rel=1e-10)
+        q = model.ik(st["p"][0])
+        if name in ("beta1", "beta2"):
+            ev = np.linalg.eigvalsh(model.mass_matrix(q))
+            want = ev[0] if name == "beta1" else ev[-1]
+        elif name == "K_G":
+            want = np.linalg.norm(model.gravity(q))
+        elif name == "K_c":
+            want = np.linalg.norm(model.coriolis_matrix(q, st["v"][0]), 2)
+        elif name == "mu":
+            want = np.linalg.norm(model.coriolis_matrix(q, st["qd"][0]), 2)
+            assert np.linalg.norm(st["qd"][0]) == pytest.approx(V_M, rel=1e-12)  # on the sphere
+        else:
+            continue
+        assert values[i] == pytest.approx(want, rel=1e-10)
+
+
+def test_an_unknown_bound_name_is_a_config_error(engine: BoundsEngine) -> None:
+    from delta_ctrl.bounds import sampled_bound
+
+    for bad in ("V_m", "alpha", "beta3", None):
+        with pytest.raises(ConfigError, match="unknown bound"):
+            sampled_bound(bad)
+    with pytest.raises(ConfigError, match="unknown bound"):
+        engine.compute(["beta3"], 16, show_progress=False)

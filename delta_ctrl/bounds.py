@@ -64,7 +64,7 @@ from .errors import ConfigError, WorkspaceError
 from .mismatch import Mismatch
 from .model import DeltaModel
 from .numeric import MAP_THREADS, build_library, compile_functions, evaluate_blocks, evaluate_dense, run_solver
-from .tables import Cell, Column, Table
+from .tables import Cell, Column, Table, count_text
 from .workspace import SpeedBound, Workspace, sobol_chunks
 
 __all__ = [
@@ -246,7 +246,7 @@ class Bounds:
         Table
         """
         marks = self.checkpoints()
-        cols = (Column("bound"), Column("definition"), *[Column(f"n = {m:.0e}", fmt=".6g") for m in marks],
+        cols = (Column("bound"), Column("definition"), *[Column(f"n = {count_text(m)}", fmt=".6g") for m in marks],
                 Column("value", fmt=".6g"), Column("unit"), Column("attained at"))
         rows = []
         for name in BOUND_NAMES:
@@ -264,7 +264,7 @@ class Bounds:
             notes.append(f"mu / (K_c V_m) = {self.mu.value / (self.K_c.value * self.V_m.value):.9f} "
                          "(1 in exact arithmetic: C is linear in qd).")
         return Table(cols, tuple(rows), title=f"Bounds over {self.workspace.region.describe()} "
-                                               f"({self.samples:.0e} Sobol samples per bound, then IPOPT)",
+                                               f"({count_text(self.samples)} Sobol samples per bound, then IPOPT)",
                      notes=tuple(notes))
 
     def text(self) -> str:

@@ -116,10 +116,7 @@ class StudySettings:
         -------
         list of (str, str, str)
         """
-        def count(n: int) -> str:
-            k = round(math.log10(n)) if n > 0 else 0
-            return f"10^{k}" if n >= 1000 and 10**k == n else (f"2^{n.bit_length() - 1}" if n >= 1024 and n & (n - 1) == 0
-                                                            else str(n))
+        from .tables import count_text as count
 
         return [("Sobol samples per bound", count(self.samples), "samples"),
                 ("encoder realisations per controller (comparison)", str(self.ensemble), "ensemble"),

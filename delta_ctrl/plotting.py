@@ -448,7 +448,7 @@ def plot_paths_3d(results: Sequence[Any], *, title: str | None = None) -> Any:
     Any
     """
     with style():
-        fig = plt.figure(figsize=(6.0, 4.8), constrained_layout=True)
+        fig = plt.figure(figsize=(6.4, 3.9), constrained_layout=True)
         ax = fig.add_subplot(projection="3d")
         ref = results[0]
         ax.plot(*(1e3 * ref.x_des.T), color="k", lw=2.0, label="desired")
@@ -674,7 +674,7 @@ def plot_tuning_convergence(results: Any, *, title: str | None = None) -> Any:
             ax.plot(it, 1e3 * best, color=f"C{k}", label=label or None)
         ax.set_yscale("log")
         ax.set_xlabel("candidate evaluations")
-        ax.set_ylabel("best feasible mean RMSE [mm]\n(search ensemble)")
+        ax.set_ylabel("best feasible\nmean RMSE [mm]")
         if any(runs):
             ax.legend()
         ax.set_title(title or "Tuning: convergence")

@@ -400,7 +400,10 @@ def summary_section(study: DesignStudy) -> list[Block]:
         return f
 
     def holds(s: dict[str, Any]) -> str:
-        return {True: "holds", False: "does not hold", None: "not resolved (a tie)"}[s["paper_ranking_holds"]]
+        verdict = {True: "holds", False: "does not hold", None: "not resolved (a tie)"}[s["paper_ranking_holds"]]
+        # "ranking, best first: ours A < B ~ C; paper A < B < C: ..." -> "ours A < B ~ C; paper A < B < C"
+        line = s["ranking"].split(": ", 1)[-1].rsplit(": the paper's ranking", 1)[0]
+        return f"{verdict}: {line} (~: tied)"
 
     def torque(s: dict[str, Any]) -> str:
         return "; ".join(f"{LAW_TITLES[law]} {s['torque_rms'][law]:.2f} / {s['torque_peak'][law]:.2f}" for law in CONTROL_LAWS)
@@ -761,6 +764,7 @@ th, td { border: 1px solid #bbb; padding: 1.5pt 4pt; vertical-align: top; }
 th { background: #eee; text-align: left; }
 td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
 td.point { font-size: 7pt; }
+td.unit { white-space: nowrap; }
 .ok { color: #176117; font-weight: bold; }
 .fail { color: #a31515; font-weight: bold; }
 .note { color: #444; font-size: 8.5pt; }
@@ -779,9 +783,11 @@ table.compact td { white-space: nowrap; padding: 1pt 3pt; }
 table.compact th { padding: 1pt 3pt; }
 td { overflow-wrap: break-word; }
 td.hash { font-family: "DejaVu Sans Mono", monospace; font-size: 6.5pt; word-break: break-all; }
-figure.half svg { max-height: 112mm; width: auto; max-width: 100%; display: block; margin: 0 auto; }
+figure.half svg { max-height: 106mm; width: auto; max-width: 100%; display: block; margin: 0 auto; }
 ul.note { margin-top: 0; }
 p.lead { page-break-after: avoid; break-after: avoid; }
+#summary ~ table { table-layout: fixed; width: 100%; }
+#summary ~ table td:first-child, #summary ~ table th:first-child { width: 20%; }
 """
 
 

@@ -41,6 +41,7 @@ __all__ = [
     "Bullets",
     "Figure",
     "Block",
+    "count_text",
     "Section",
     "format_value",
     "MISSING",
@@ -111,6 +112,28 @@ class Cell:
     """``""``, ``"ok"`` or ``"fail"``."""
     numeric: bool = False
     """Right-align it as a number."""
+
+
+def count_text(n: int) -> str:
+    """A sample count as people write it: ``10^6`` and ``2^13`` for powers of ten and two (>= 1000),
+    else the integer (never ``1e+06``).
+
+    Parameters
+    ----------
+    n : int
+
+    Returns
+    -------
+    str
+    """
+    n = int(n)
+    if n >= 1000:
+        k = round(math.log10(n))
+        if 10**k == n:
+            return f"10^{k}"
+        if n & (n - 1) == 0:
+            return f"2^{n.bit_length() - 1}"
+    return str(n)
 
 
 def _is_number(v: Any) -> bool:
@@ -236,8 +259,9 @@ class Table:
                    + "</tr></thead><tbody>")
         for row, cells, nums in zip(self.rows, self.cells(), self.numeric()):
             out.append("<tr>")
-            for v, c, isnum in zip(row, cells, nums):
-                cls = " ".join(x for x in ("num" if isnum else "", v.status if isinstance(v, Cell) else "") if x)
+            for col, v, c, isnum in zip(self.columns, row, cells, nums):
+                cls = " ".join(x for x in ("num" if isnum else "", "unit" if col.name == "unit" else "",
+                                           v.status if isinstance(v, Cell) else "") if x)
                 out.append(f'<td class="{cls}">{html.escape(c)}</td>' if cls else f"<td>{html.escape(c)}</td>")
             out.append("</tr>")
         out.append("</tbody></table>")

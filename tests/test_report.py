@@ -316,3 +316,10 @@ def test_pdf_problem_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
     assert why is not None and "pip install 'delta_ctrl[pdf]'" in why and "Pango" in why
     monkeypatch.undo()
     assert pdf_problem() is None  # installed here (the test extra has it)
+
+
+def test_sample_counts_are_written_as_powers() -> None:
+    from delta_ctrl.tables import count_text
+
+    assert [count_text(n) for n in (1, 16, 1000, 10**4, 10**6, 1024, 8192, 5000)] == [
+        "1", "16", "10^3", "10^4", "10^6", "2^10", "2^13", "5000"]

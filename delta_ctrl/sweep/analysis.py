@@ -641,6 +641,6 @@ def report_section(study: Any) -> list[Any]:
                                          "(dots: the 5, 50 and 95 % quantiles)."),
             Figure(a.plot_paired, "Paired differences RMSE(NPD+SMC) - RMSE(other) per scenario; the vertical line "
                                   "and band are the mean and its 95 % interval."),
-            Figure(a.plot_sensitivity, "Spearman rank correlation of the RMSE with each varied parameter."),
-            Figure(a.plot_margin, "RMSE of each scenario against its margin of the certificate's inequality (15).")]
+            Figure(a.plot_margin, "RMSE of each scenario against its margin of the certificate's inequality (15)."),
+            Figure(a.plot_sensitivity, "Spearman rank correlation of the RMSE with each varied parameter.")]
     return out

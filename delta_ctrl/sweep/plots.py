@@ -18,6 +18,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from matplotlib.ticker import MaxNLocator
 
 from ..controllers import LAW_TITLES
 
@@ -40,7 +41,7 @@ def _styled(fn: Callable[..., Any]) -> Callable[..., Any]:
     return wrapper
 
 
-def _figure(ncols: int, width: float = 3.6, height: float = 3.0, sharey: bool = False) -> tuple[Any, Any]:
+def _figure(ncols: int, width: float = 3.6, height: float = 2.6, sharey: bool = False) -> tuple[Any, Any]:
     """One row of ``ncols`` axes, ``width`` inches each: two panels fill the report's column at
     their true font size."""
     from ..plotting import new_figure
@@ -182,6 +183,7 @@ def plot_margin(a: "SweepAnalysis") -> Any:
             ax.plot(m[ok], e[ok], ".", ms=4, alpha=0.7, color=_color(law), label=LAW_TITLES[law])
             ms.append(m[ok])
         note = _zero_or_note(ax, np.concatenate(ms) if ms else np.zeros(0))
+        ax.xaxis.set_major_locator(MaxNLocator(5))
         ax.set_xlabel("margin of (15): H - right side [N m]" + note)
         ax.set_ylabel("RMSE [mm]")
         ax.set_title(f"case {case}")

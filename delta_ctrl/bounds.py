@@ -58,7 +58,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .config import as_array, check_range, check_work
+from .config import as_array, check_count, check_range
 from .gains import RANGES as GAIN_RANGES
 from .errors import ConfigError, WorkspaceError
 from .mismatch import Mismatch
@@ -1607,6 +1607,16 @@ def _samples(a: ArrayLike, name: str) -> NDArray[np.float64]:
 def check_samples(samples: int) -> int:
     """Check a number of Sobol samples per bound: an integer >= 1 within the limit of work.
 
+    Parameters
+    ----------
+    samples : int
+        Sobol samples per bound.
+
+    Returns
+    -------
+    int
+        ``samples`` as a Python int.
+
     Raises
     ------
     ConfigError
@@ -1614,10 +1624,8 @@ def check_samples(samples: int) -> int:
     LimitError
         If it exceeds :attr:`~delta_ctrl.config.WorkLimits.samples` (``--max-samples``).
     """
-    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
-        raise ConfigError(f"the number of samples must be an integer >= 1, got {samples!r}")
-    check_work("samples", samples, f"{samples:.3g} Sobol samples per bound")
-    return int(samples)
+    return check_count(samples, "samples", invalid="the number of samples must be an integer >= 1",
+                       what="{:.3g} Sobol samples per bound")
 
 
 # ---------------------------------------------------------------------------- everything

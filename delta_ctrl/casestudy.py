@@ -48,6 +48,7 @@ from .plant import PLANT_PRESETS, PlantSpec, load_plant, plant_file
 from .trajectory import TIME_LAWS
 from .trajectory import Trajectory, case_file, case_trajectory
 from .workspace import Workspace
+from .config import Record
 
 __all__ = ["CASES", "StudySettings", "CaseStudy", "DesignStudy"]
 
@@ -56,7 +57,7 @@ CASES: tuple[int, ...] = (1, 2)
 
 
 @dataclass(frozen=True)
-class StudySettings:
+class StudySettings(Record):
     """How much computing a study does (the report's defaults; :meth:`quick_settings` for tests)."""
 
     samples: int = 10**6
@@ -94,29 +95,6 @@ class StudySettings:
         """
         return cls(samples=10**4, ensemble=2, envelope_samples=2**10, margin_points=5, sensitivity_ensemble=2,
                    quick=True)
-
-    def replace(self, **changes: Any) -> "StudySettings":
-        """A copy with some settings changed (validated again).
-
-        Parameters
-        ----------
-        **changes : Any
-            Fields and their new values.
-
-        Returns
-        -------
-        StudySettings
-        """
-        return dataclasses.replace(self, **changes)
-
-    def as_dict(self) -> dict[str, Any]:
-        """The settings as a plain dict.
-
-        Returns
-        -------
-        dict[str, Any]
-        """
-        return dataclasses.asdict(self)
 
 
 def _stage(timings: dict[str, float], say: Callable[[str], None], name: str) -> Callable[[], None]:

@@ -43,7 +43,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .bounds import Bounds, BoundsEngine, alpha_bound, compute_bounds
-from .config import check_range
+from .config import Record, check_range
 from .errors import ConfigError
 from .gains import RANGES as GAIN_RANGES
 from .gains import Gains
@@ -167,15 +167,9 @@ def check_bound_values(b: Any, names: tuple[str, ...]) -> dict[str, float]:
         If ``b`` is not a mapping, a bound is missing, or a value is not a finite number in
         range (V_m must be > 0).
     """
-    if not isinstance(b, Mapping):
-        raise ConfigError(f"the bound values must be a mapping of name to value, got {type(b).__name__}")
-    out = dict(b)
-    for k in names:
-        if k not in b:
-            raise ConfigError(f"the certificate needs the bound {k!r}")
-        check_range(f"bound {k}", b[k], 0.0, MAX_BOUND_VALUE, lo_open=(k == "V_m"))
-        out[k] = float(b[k])
-    return out
+    return _required_numbers(
+        b, names, not_mapping="the bound values must be a mapping of name to value", missing="bound",
+        check=lambda k, v: check_range(f"bound {k}", v, 0.0, MAX_BOUND_VALUE, lo_open=(k == "V_m")))
 
 
 def check_gain_values(gains: Any, names: tuple[str, ...]) -> dict[str, float]:
@@ -188,15 +182,24 @@ def check_gain_values(gains: Any, names: tuple[str, ...]) -> dict[str, float]:
     """
     if isinstance(gains, Gains):
         return gains.as_dict()
-    if not isinstance(gains, Mapping):
-        raise ConfigError(f"the gains must be Gains or a mapping, got {type(gains).__name__}")
-    out = dict(gains)
+    return _required_numbers(
+        gains, names, not_mapping="the gains must be Gains or a mapping", missing="gain",
+        check=lambda k, v: check_range(k, v, GAIN_RANGES[k][0], GAIN_RANGES[k][1], unit=GAIN_RANGES[k][2],
+                                       lo_open=True))
+
+
+def _required_numbers(values: Any, names: tuple[str, ...], *, not_mapping: str, missing: str,
+                      check: Callable[[str, Any], None]) -> dict[str, float]:
+    """A copy of mapping ``values`` in which each of ``names`` is present, passed ``check(name, value)``
+    and became a float; ConfigError ``not_mapping`` or "the certificate needs the <missing> 'name'"."""
+    if not isinstance(values, Mapping):
+        raise ConfigError(f"{not_mapping}, got {type(values).__name__}")
+    out = dict(values)
     for k in names:
-        if k not in gains:
-            raise ConfigError(f"the certificate needs the gain {k!r}")
-        lo, hi, unit = GAIN_RANGES[k]
-        check_range(k, gains[k], lo, hi, unit=unit, lo_open=True)
-        out[k] = float(gains[k])
+        if k not in values:
+            raise ConfigError(f"the certificate needs the {missing} {k!r}")
+        check(k, values[k])
+        out[k] = float(values[k])
     return out
 
 
@@ -313,7 +316,7 @@ class Synthesis:
 
 
 @dataclass(frozen=True)
-class Envelope:
+class Envelope(Record):
     """How far V_m and the trajectory's accelerations may grow with the gains still certifying."""
 
     V_m_max: float | None
@@ -327,15 +330,6 @@ class Envelope:
     rtol: float = 1e-3
     """Relative tolerance of the bisections."""
     notes: tuple[str, ...] = ()
-
-    def as_dict(self) -> dict[str, Any]:
-        """Plain dict for JSON.
-
-        Returns
-        -------
-        dict[str, Any]
-        """
-        return dataclasses.asdict(self)
 
     def lines(self, V_m_now: float | None = None) -> list[str]:
         """The envelope in sentences ("none" when no V_m or no scaling certifies the gains).

@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .controllers import CONTROL_LAWS, LAW_TITLES, ControllerSpec, DEFAULT_BOUNDARY_LAYER
-from .config import check_range, check_work
+from .config import check_count, check_range, check_work
 from .gains import Gains
 from .metrics import Metrics
 from .model import DeltaModel
@@ -470,6 +470,16 @@ MAX_LEAD_IN = 600.0
 def check_ensemble(ensemble: int) -> int:
     """Check a number of ensemble realisations: an integer >= 1 within the limit of work.
 
+    Parameters
+    ----------
+    ensemble : int
+        Plant realisations per controller.
+
+    Returns
+    -------
+    int
+        ``ensemble`` as a Python int.
+
     Raises
     ------
     ConfigError
@@ -477,10 +487,8 @@ def check_ensemble(ensemble: int) -> int:
     LimitError
         If it exceeds :attr:`~delta_ctrl.config.WorkLimits.ensemble` (``--max-ensemble``).
     """
-    if isinstance(ensemble, bool) or not isinstance(ensemble, (int, np.integer)) or ensemble < 1:
-        raise ConfigError(f"the ensemble needs an integer >= 1 of realisations, got {ensemble!r}")
-    check_work("ensemble", ensemble, f"an ensemble of {ensemble} realisations per controller")
-    return int(ensemble)
+    return check_count(ensemble, "ensemble", invalid="the ensemble needs an integer >= 1 of realisations",
+                       what="an ensemble of {} realisations per controller")
 
 
 def ensemble_statistics(metrics: Sequence[Metrics]) -> dict[str, float]:

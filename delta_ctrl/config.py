@@ -22,6 +22,7 @@ import contextlib
 import contextvars
 import dataclasses
 import math
+import numbers
 import os
 import stat
 import tomllib
@@ -30,13 +31,53 @@ import typing
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, Self, TypeVar
 
 from .errors import ConfigError, DeltaCtrlError, LimitError
 
 T = TypeVar("T")
 
+
+class Record:
+    """Mixin of the package's frozen dataclasses (robot, gains, mismatch, workspace, settings, ...):
+    a validated copy with :meth:`replace` and a plain dict with :meth:`as_dict`."""
+
+    __slots__ = ()
+
+    def replace(self, **changes: Any) -> Self:
+        """A copy with some fields changed, validated again by the class's ``__post_init__``.
+
+        Parameters
+        ----------
+        **changes : Any
+            Fields of the dataclass and their new values (in the fields' SI units).
+
+        Returns
+        -------
+        Self
+            A new instance of the same class; ``self`` is unchanged.
+
+        Raises
+        ------
+        ConfigError
+            If a new value is out of its range (the class's own checks).
+        TypeError
+            If a name is not a field.
+        """
+        return dataclasses.replace(self, **changes)  # type: ignore[type-var]
+
+    def as_dict(self) -> dict[str, Any]:
+        """The fields as a plain dict in declaration order (nested dataclasses as dicts too).
+
+        Returns
+        -------
+        dict[str, Any]
+            Field name to value, ready for JSON and TOML.
+        """
+        return dataclasses.asdict(self)  # type: ignore[call-overload]
+
 __all__ = [
+    "Record",
     "error_prefix",
     "read_toml",
     "read_text",
@@ -47,6 +88,7 @@ __all__ = [
     "work_limits",
     "use_work_limits",
     "check_work",
+    "check_count",
     "LIMIT_OPTIONS",
     "as_array",
     "from_mapping",
@@ -542,6 +584,40 @@ def use_work_limits(**changes: float) -> Iterator[WorkLimits]:
         yield _LIMITS.get()
     finally:
         _LIMITS.reset(token)
+
+
+def check_count(value: int, limit: str, *, invalid: str, what: str) -> int:
+    """Check a count of work units (samples, realisations): an integer >= 1 within limit ``limit``.
+
+    Parameters
+    ----------
+    value : int
+        The count (a bool is not a count).
+    limit : str
+        The field of :class:`WorkLimits` that caps it (``"samples"``, ``"ensemble"``).
+    invalid : str
+        The :class:`ConfigError` message for a value that is not an integer >= 1, before
+        ``", got <value>"``.
+    what : str
+        What the count asks for, in the :class:`LimitError` message: a format string of the
+        value, e.g. ``"{:.3g} Sobol samples per bound"``.
+
+    Returns
+    -------
+    int
+        ``value`` as a Python int.
+
+    Raises
+    ------
+    ConfigError
+        If ``value`` is not an integer >= 1.
+    LimitError
+        If it exceeds the limit.
+    """
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:  # numpy's ints too
+        raise ConfigError(f"{invalid}, got {value!r}")
+    check_work(limit, value, what.format(value))
+    return int(value)
 
 
 def check_work(limit: str, requested: float, what: str, *, estimate: str = "") -> None:

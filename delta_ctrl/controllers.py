@@ -44,6 +44,7 @@ __all__ = [
     "kd_gain",
     "switching",
     "control_torque",
+    "tracking_errors",
     "control_function",
     "evaluate",
     "DEFAULT_BOUNDARY_LAYER",
@@ -179,6 +180,28 @@ def switching(s: Expr, switch: str, phi: Expr) -> Expr:
     if switch == "tanh":
         return ca.tanh(s / phi)
     raise ConfigError(f"unknown switching function {switch!r} (known: {', '.join(SWITCHES)})")
+
+
+def tracking_errors(q_d: Expr, q_m: Expr, qd_d: Expr, v: Expr) -> tuple[Expr, Expr]:
+    """The errors the laws act on: ``q~ = q_d - q_m`` and ``q~dot = qd_d - v`` (the paper's q~, eq. (10)).
+
+    The controller sees the measured angle and the velocity estimate, not the true state:
+    the simulator passes the encoder reading and the filtered difference, the exported C
+    law whatever the robot's firmware measures.
+
+    Parameters
+    ----------
+    q_d, q_m : casadi expression, shape (n, 1)
+        Desired and measured joint angles [rad].
+    qd_d, v : casadi expression, shape (n, 1)
+        Desired joint rates and the velocity estimate [rad/s].
+
+    Returns
+    -------
+    tuple of casadi expression
+        ``(q~, q~dot)``: the position error [rad] and the rate error [rad/s].
+    """
+    return q_d - q_m, qd_d - v
 
 
 def control_torque(spec: ControllerSpec, e: Expr, ed: Expr, p: Expr) -> Expr:

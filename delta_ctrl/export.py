@@ -32,7 +32,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .controllers import PARAMETER_NAMES, ControllerSpec, control_torque, parameter_vector
+from .controllers import PARAMETER_NAMES, ControllerSpec, control_torque, parameter_vector, tracking_errors
 from .errors import ConfigError
 from .fileio import atomic_directory, MARKER
 from .gains import Gains
@@ -66,11 +66,12 @@ def step_function(spec: ControllerSpec, gains: Gains | None = None, n: int = 3) 
         Named ``delta_ctrl_law_casadi``; inputs as above, output ``tau``.
     """
     q, q_d, qd_d, v = (ca.SX.sym(name, n) for name in _INPUTS)
+    e, ed = tracking_errors(q_d, q, qd_d, v)
     if gains is None:
         p = ca.SX.sym("p", len(PARAMETER_NAMES))
-        tau = control_torque(spec, q_d - q, qd_d - v, p)
+        tau = control_torque(spec, e, ed, p)
         return ca.Function(_CASADI_NAME, [q, q_d, qd_d, v, p], [tau], [*_INPUTS, "p"], ["tau"])
-    tau = control_torque(spec, q_d - q, qd_d - v, ca.DM(parameter_vector(gains, spec.boundary_layer)))
+    tau = control_torque(spec, e, ed, ca.DM(parameter_vector(gains, spec.boundary_layer)))
     return ca.Function(_CASADI_NAME, [q, q_d, qd_d, v], [tau], list(_INPUTS), ["tau"])
 
 

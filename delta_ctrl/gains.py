@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from .config import check_number_fields, check_range, load_dataclass
+from .config import Record, check_number_fields, check_range, load_dataclass
 from .errors import ConfigError
 
 __all__ = ["Gains", "load_gains", "PAPER_GAINS_FILE", "RANGES"]
@@ -44,7 +44,7 @@ RANGES: dict[str, tuple[float, float, str]] = {
 
 
 @dataclass(frozen=True)
-class Gains:
+class Gains(Record):
     """Gains of NPD (13)-(14), PD-SMC and NPD-SMC (10), joint-side units.
 
     All gains must be finite, > 0 and within :data:`RANGES`, with ``kp_min <= kp_max``
@@ -99,28 +99,6 @@ class Gains:
         Gains
         """
         return load_gains(PAPER_GAINS_FILE)
-
-    def replace(self, **changes: float) -> "Gains":
-        """A copy with some gains changed (validated again).
-
-        Parameters
-        ----------
-        **changes : float
-
-        Returns
-        -------
-        Gains
-        """
-        return dataclasses.replace(self, **changes)
-
-    def as_dict(self) -> dict[str, float]:
-        """The gains as a plain dict, in declaration order.
-
-        Returns
-        -------
-        dict[str, float]
-        """
-        return dataclasses.asdict(self)
 
 
 def load_gains(path: str | Path) -> Gains:

@@ -15,13 +15,13 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .config import as_array
+from .config import Record, as_array
 
 __all__ = ["Metrics", "tracking_metrics"]
 
 
 @dataclass(frozen=True)
-class Metrics:
+class Metrics(Record):
     """The metrics of one run (SI units: m, N m)."""
 
     rmse_x: float
@@ -42,15 +42,6 @@ class Metrics:
     """Mean |tau_k - tau_(k-1)| per sample and joint [N m]."""
     peak_torque: float
     """Largest |tau_i| [N m]."""
-
-    def as_dict(self) -> dict[str, object]:
-        """The metrics as a plain dict.
-
-        Returns
-        -------
-        dict[str, object]
-        """
-        return asdict(self)
 
 
 #: Largest plate coordinate [m] and joint torque [N m] accepted by :func:`tracking_metrics`

@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .config import check_number_fields, check_range, check_ranges, load_dataclass
+from .config import Record, check_number_fields, check_range, check_ranges, load_dataclass
 from .errors import ConfigError
 from .params import MASS_FIELDS, DeltaParams
 from .tables import Cell, Column, Table
@@ -76,7 +76,7 @@ _MEANING: dict[str, tuple[str, str]] = {
 
 
 @dataclass(frozen=True)
-class Mismatch:
+class Mismatch(Record):
     """What may differ between the real robot and the nominal model (SI units, joint side).
 
     All values within :data:`RANGES` (finite, >= 0, relative errors < 1);
@@ -138,29 +138,6 @@ class Mismatch:
         """
         zero = {f.name: 0.0 for f in dataclasses.fields(cls) if f.name != "acceleration_bound"}
         return cls(**zero)
-
-    def replace(self, **changes: Any) -> "Mismatch":
-        """A copy with some fields changed (validated again).
-
-        Parameters
-        ----------
-        **changes : Any
-            Fields and their new values.
-
-        Returns
-        -------
-        Mismatch
-        """
-        return dataclasses.replace(self, **changes)
-
-    def as_dict(self) -> dict[str, Any]:
-        """The fields as a plain dict.
-
-        Returns
-        -------
-        dict[str, Any]
-        """
-        return dataclasses.asdict(self)
 
     def table(self) -> Table:
         """The mismatch as rows: field, value, what it bounds (for the report and notebooks).

@@ -458,9 +458,9 @@ class DeltaModel:
         Returns
         -------
         ndarray
+            Shape (3,): the plate centre [m] in the base frame.
         """
-        qa = self.check_q(q)
-        return self._finite(_vec(self.functions.fk(qa)), "x", q=qa)
+        return self._at_point("fk", "x", q)
 
     def ik(self, x: ArrayLike) -> NDArray[np.float64]:
         """Inverse kinematics (elbow-out branch): q [rad] for plate position x [m].
@@ -473,6 +473,7 @@ class DeltaModel:
         Returns
         -------
         ndarray
+            Shape (3,): the joint angles [rad].
 
         Raises
         ------
@@ -491,6 +492,13 @@ class DeltaModel:
             raise WorkspaceError(f"x = {_fmt(xa)} m: {problem}")
         return q
 
+    def _at_point(self, fn: str, what: str, q: ArrayLike, **others: ArrayLike) -> NDArray[np.float64]:
+        """Model function ``fn`` at one point: q checked (:meth:`check_q`), the other arguments
+        as 3-vectors, the result (a vector, or a matrix) checked finite, naming the inputs."""
+        inputs = {"q": self.check_q(q), **{k: self._vec3(v, k) for k, v in others.items()}}
+        out = np.asarray(getattr(self.functions, fn)(*inputs.values()), dtype=float)
+        return self._finite(out.ravel() if out.shape[1] == 1 else out, what, **inputs)
+
     def jacobian(self, q: ArrayLike) -> NDArray[np.float64]:
         """J(q) = dx/dq [m/rad], so that xdot = J qdot.
 
@@ -502,9 +510,9 @@ class DeltaModel:
         Returns
         -------
         ndarray
+            Shape (3, 3): column i is the plate velocity [m/s] per unit rate of joint i.
         """
-        qa = self.check_q(q)
-        return self._finite(_mat(self.functions.jacobian(qa)), "J", q=qa)
+        return self._at_point("jacobian", "J", q)
 
     def jacobian_dot(self, q: ArrayLike, qd: ArrayLike) -> NDArray[np.float64]:
         """Jdot(q, qd) [m/rad/s], so that xddot = J qdd + Jdot qd.
@@ -519,9 +527,9 @@ class DeltaModel:
         Returns
         -------
         ndarray
+            Shape (3, 3), the time derivative of J along qd [m/rad/s].
         """
-        qa, qda = self.check_q(q), self._vec3(qd, "qd")
-        return self._finite(_mat(self.functions.jacobian_dot(qa, qda)), "Jdot", q=qa, qd=qda)
+        return self._at_point("jacobian_dot", "Jdot", q, qd=qd)
 
     def mass_matrix(self, q: ArrayLike) -> NDArray[np.float64]:
         """M(q) = I_b 1 + m_nt J^T J [kg m^2].
@@ -534,9 +542,9 @@ class DeltaModel:
         Returns
         -------
         ndarray
+            Shape (3, 3), symmetric positive definite [kg m^2].
         """
-        qa = self.check_q(q)
-        return self._finite(_mat(self.functions.mass_matrix(qa)), "M", q=qa)
+        return self._at_point("mass_matrix", "M", q)
 
     def coriolis_matrix(self, q: ArrayLike, qd: ArrayLike) -> NDArray[np.float64]:
         """C(q, qd) = m_nt J^T Jdot [kg m^2/s].
@@ -551,9 +559,9 @@ class DeltaModel:
         Returns
         -------
         ndarray
+            Shape (3, 3), linear in ``qd``; C qd is the Coriolis and centrifugal torque [N m].
         """
-        qa, qda = self.check_q(q), self._vec3(qd, "qd")
-        return self._finite(_mat(self.functions.coriolis_matrix(qa, qda)), "C", q=qa, qd=qda)
+        return self._at_point("coriolis_matrix", "C", q, qd=qd)
 
     def gravity(self, q: ArrayLike) -> NDArray[np.float64]:
         """G(q) = dV/dq [N m].
@@ -566,9 +574,9 @@ class DeltaModel:
         Returns
         -------
         ndarray
+            Shape (3,): the joint torques [N m] that hold the robot still at ``q``.
         """
-        qa = self.check_q(q)
-        return self._finite(_vec(self.functions.gravity(qa)), "G", q=qa)
+        return self._at_point("gravity", "G", q)
 
     def inverse_dynamics(self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike) -> NDArray[np.float64]:
         """tau = M(q) qdd + C(q, qd) qd + G(q) [N m], eq. (1) with w = 0.
@@ -585,9 +593,9 @@ class DeltaModel:
         Returns
         -------
         ndarray
+            Shape (3,): the joint torques [N m] that produce ``qdd``.
         """
-        qa, qda, qdda = self.check_q(q), self._vec3(qd, "qd"), self._vec3(qdd, "qdd")
-        return self._finite(_vec(self.functions.inverse_dynamics(qa, qda, qdda)), "tau", q=qa, qd=qda, qdd=qdda)
+        return self._at_point("inverse_dynamics", "tau", q, qd=qd, qdd=qdd)
 
     def forward_dynamics(self, q: ArrayLike, qd: ArrayLike, tau: ArrayLike) -> NDArray[np.float64]:
         """qdd = M(q)^-1 (tau - C(q, qd) qd - G(q)) [rad/s^2], eq. (1) with w = 0.
@@ -604,9 +612,9 @@ class DeltaModel:
         Returns
         -------
         ndarray
+            Shape (3,): the joint accelerations [rad/s^2] under ``tau``.
         """
-        qa, qda, ta = self.check_q(q), self._vec3(qd, "qd"), self._vec3(tau, "tau")
-        return self._finite(_vec(self.functions.forward_dynamics(qa, qda, ta)), "qdd", q=qa, qd=qda, tau=ta)
+        return self._at_point("forward_dynamics", "qdd", q, qd=qd, tau=tau)
 
     def home(self) -> NDArray[np.float64]:
         """Joint angles [rad] of the home position x = (0, 0, -0.40) m.
@@ -821,10 +829,6 @@ def _unstack(out: NDArray[np.float64], n: int) -> NDArray[np.float64]:
 
 def _vec(dm: ca.DM) -> NDArray[np.float64]:
     return np.asarray(dm, dtype=float).ravel()
-
-
-def _mat(dm: ca.DM) -> NDArray[np.float64]:
-    return np.asarray(dm, dtype=float)
 
 
 def _fmt(a: NDArray[np.float64]) -> str:

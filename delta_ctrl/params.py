@@ -22,7 +22,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from .config import check_number_fields, check_ranges, load_dataclass
+from .config import Record, check_number_fields, check_ranges, load_dataclass
 from .errors import ConfigError
 
 __all__ = ["DeltaParams", "load_params", "PAPER_ROBOT_FILE", "INERTIAL_PARAMETERS", "MASS_FIELDS", "lumped_masses", "SYMBOLS",
@@ -135,7 +135,7 @@ LUMPED: dict[str, tuple[str, str, str]] = {
 
 
 @dataclass(frozen=True)
-class DeltaParams:
+class DeltaParams(Record):
     """Geometric and inertial parameters of a Delta robot (SI units).
 
     Every field is validated on construction against its physically meaningful range
@@ -264,28 +264,6 @@ class DeltaParams:
     def arm_gravity_mass(self) -> float:
         """m_g [kg]: the arm's mass as gravity sees it at L_A, ``m_upper / 2 + m_elbow + share m_forearm``."""
         return float(self.inertial_vector()[2])
-
-    def replace(self, **changes: float) -> "DeltaParams":
-        """A copy with some fields changed (validated again).
-
-        Parameters
-        ----------
-        **changes : float
-
-        Returns
-        -------
-        DeltaParams
-        """
-        return dataclasses.replace(self, **changes)
-
-    def as_dict(self) -> dict[str, float]:
-        """The fields as a plain dict, in declaration order.
-
-        Returns
-        -------
-        dict[str, float]
-        """
-        return dataclasses.asdict(self)
 
 
 def load_params(path: str | Path) -> DeltaParams:

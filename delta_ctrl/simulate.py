@@ -67,7 +67,8 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .controllers import CONTROL_LAWS, PARAMETER_NAMES, SWITCHES, ControllerSpec, control_torque, parameter_vector
+from .controllers import (CONTROL_LAWS, PARAMETER_NAMES, SWITCHES, ControllerSpec, control_torque, parameter_vector,
+                          tracking_errors)
 from .errors import ConfigError, SimulationError
 from .gains import Gains
 from .fileio import atomic_write
@@ -433,7 +434,7 @@ class Simulator:
         else:
             a = plant_p["filter_coefficient"]
             v = a * v_prev + (1.0 - a) * (qm - qm_prev) / dt
-        e, ed = q_d - qm, qd_d - v
+        e, ed = tracking_errors(q_d, qm, qd_d, v)
         tau_c = 0
         for k, (law, sw) in enumerate(_COMBOS):
             tau_c = tau_c + select[k] * control_torque(ControllerSpec(law, sw), e, ed, gains_p)

@@ -46,7 +46,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .config import check_finite, check_number_fields, check_positive, check_range, error_prefix, from_mapping, read_toml
+from .config import Record, check_finite, check_number_fields, check_positive, check_range, error_prefix, from_mapping, read_toml
 from .errors import ConfigError
 from .model import DeltaModel
 
@@ -315,7 +315,7 @@ _KINDS: dict[str, type] = {"cylinder": CylinderRegion, "box": BoxRegion, "joint_
 
 
 @dataclass(frozen=True)
-class SpeedBound:
+class SpeedBound(Record):
     """The joint speed bound V_m of Assumption 1, eq. (7), and where it came from."""
 
     value: float
@@ -329,18 +329,9 @@ class SpeedBound:
     safety_factor: float | None = None
     """The factor applied to the peak."""
 
-    def as_dict(self) -> dict[str, Any]:
-        """Plain dict for JSON.
-
-        Returns
-        -------
-        dict[str, Any]
-        """
-        return dataclasses.asdict(self)
-
 
 @dataclass(frozen=True)
-class Workspace:
+class Workspace(Record):
     """A region of configurations and the rule giving the joint speed bound V_m.
 
     Parameters
@@ -380,20 +371,6 @@ class Workspace:
     def space(self) -> str:
         """``"cartesian"`` (points are plate positions x) or ``"joint"`` (joint angles q)."""
         return self.region.space
-
-    def replace(self, **changes: Any) -> "Workspace":
-        """A copy with some fields changed (validated again).
-
-        Parameters
-        ----------
-        **changes : Any
-            Fields and their new values.
-
-        Returns
-        -------
-        Workspace
-        """
-        return dataclasses.replace(self, **changes)
 
     # ---------------------------------------------------------------- points
     def from_unit(self, u: ArrayLike) -> NDArray[np.float64]:

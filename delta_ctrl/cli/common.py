@@ -73,6 +73,7 @@ __all__ = [
     "require_finite",
     "add_robot_option",
     "add_gains_option",
+    "add_law_options",
     "add_json_option",
     "load_robot",
     "load_gains_option",
@@ -302,6 +303,22 @@ def positive_int(text: str) -> int:
     int
     """
     return _POSITIVE_INT(text)
+
+
+def add_law_options(parser: argparse.ArgumentParser, *, controller_help: str, switch_help: str) -> None:
+    """Add ``--controller`` (one of the control laws, default npd-smc) and ``--switch`` (default sign).
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    controller_help, switch_help : str
+        The options' help lines (what the law and the switching function mean to the command).
+    """
+    from ..controllers import CONTROL_LAWS, SWITCHES  # noqa: PLC0415 - only when the subcommand is built
+
+    parser.add_argument("--controller", choices=CONTROL_LAWS, default="npd-smc", help=controller_help)
+    parser.add_argument("--switch", choices=SWITCHES, default="sign", help=switch_help)
 
 
 def positive_float(text: str) -> float:

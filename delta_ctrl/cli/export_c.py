@@ -12,19 +12,9 @@ import argparse
 from pathlib import Path
 
 from . import add_command
-from .common import add_gains_option
+from .common import add_gains_option, add_law_options, positive_float
 
 __all__ = ["register", "run"]
-
-
-def _phi(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not 0 < v < float("inf"):
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
-    return v
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -36,11 +26,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         The subcommands of the ``delta-ctrl`` parser.
     """
     p = add_command(sub, "export-c")
-    p.add_argument("--controller", choices=("npd", "pd-smc", "npd-smc"), default="npd-smc",
-                   help="the law (default npd-smc)")
-    p.add_argument("--switch", choices=("sign", "sat", "tanh"), default="sign",
-                   help="switching function of the SMC laws (default sign, as eq. (10))")
-    p.add_argument("--boundary-layer", type=_phi, default=None, metavar="PHI",
+    add_law_options(p, controller_help="the law (default npd-smc)",
+                    switch_help="switching function of the SMC laws (default sign, as eq. (10))")
+    p.add_argument("--boundary-layer", type=positive_float, default=None, metavar="PHI",
                    help="phi [rad/s] of sat and tanh (default 1.0); an entry of p unless --bake-gains")
     add_gains_option(p)
     p.add_argument("--bake-gains", action="store_true",

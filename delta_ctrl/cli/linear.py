@@ -15,7 +15,7 @@ import argparse
 from pathlib import Path
 
 from . import add_command
-from .common import add_gains_option, add_json_option, add_robot_option
+from .common import add_gains_option, add_json_option, add_law_options, add_robot_option, int_option
 
 __all__ = ["register", "run", "parse_points"]
 
@@ -42,14 +42,8 @@ def parse_points(text: str) -> tuple[str, ...]:
     return tuple(dict.fromkeys(kinds))
 
 
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if v < 2:
-        raise argparse.ArgumentTypeError(f"must be >= 2, got {text!r}")
-    return v
+#: ``--trajectory-points`` and ``--samples``: at least two points.
+_AT_LEAST_TWO = int_option(2, 10**15)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -69,15 +63,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "(default nominal)")
     p.add_argument("--points", type=parse_points, default=_KINDS, metavar="LIST",
                    help="comma-separated: home, corners, argmax, trajectory (default all)")
-    p.add_argument("--controller", choices=("npd", "pd-smc", "npd-smc"), default="npd-smc",
-                   help="whose linear part (default npd-smc; npd has the same)")
-    p.add_argument("--switch", choices=("sign", "sat", "tanh"), default="sign",
-                   help="switching function (matters only with --switching linearised)")
+    add_law_options(p, controller_help="whose linear part (default npd-smc; npd has the same)",
+                    switch_help="switching function (matters only with --switching linearised)")
     p.add_argument("--switching", choices=("excluded", "linearised"), default="excluded",
                    help="the term H sw(s): excluded (default) or, for sat/tanh, its gain H/phi")
-    p.add_argument("--trajectory-points", type=_positive_int, default=20, metavar="N",
+    p.add_argument("--trajectory-points", type=_AT_LEAST_TWO, default=20, metavar="N",
                    help="samples of the motion analysed (default 20)")
-    p.add_argument("--samples", type=_positive_int, default=10**4, metavar="N",
+    p.add_argument("--samples", type=_AT_LEAST_TWO, default=10**4, metavar="N",
                    help="Sobol samples locating the beta2 and mu points (default 10000)")
     p.add_argument("--figures", type=Path, default=None, metavar="DIR",
                    help="also write loop_case<N>.png (Bode/Nyquist, worst point) and poles_case<N>.png")

@@ -16,19 +16,9 @@ import sys
 from pathlib import Path
 
 from . import add_command
-from .common import add_json_option, add_robot_option, load_robot, print_json
+from .common import add_json_option, add_robot_option, load_robot, positive_int, print_json
 
 __all__ = ["register", "run"]
-
-
-def _positive(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {v}")
-    return v
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -42,13 +32,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = add_command(sub, "sweep")
     p.add_argument("--scenarios", metavar="FILE", type=Path, default=None,
                    help="scenario file (TOML: [sweep], [parameters.*]); default configs/sweep_default.toml")
-    p.add_argument("--n", metavar="N", type=_positive, required=True, help="number of scenarios")
+    p.add_argument("--n", metavar="N", type=positive_int, required=True, help="number of scenarios")
     where = p.add_mutually_exclusive_group()
     where.add_argument("--scheduler", metavar="ADDRESS", default=None,
                        help="address of an existing Dask scheduler (e.g. tcp://127.0.0.1:8786): chunks are its tasks")
-    where.add_argument("--local-workers", metavar="K", type=_positive, default=None,
+    where.add_argument("--local-workers", metavar="K", type=positive_int, default=None,
                        help="local worker processes (default: the number of cores)")
-    p.add_argument("--chunk", metavar="C", type=_positive, default=None,
+    p.add_argument("--chunk", metavar="C", type=positive_int, default=None,
                    help="scenarios per chunk (one task, one file); default 25")
     p.add_argument("--out", metavar="DIR", type=Path, default=None,
                    help="results directory (default reports/sweep_<spec id>_n<N>)")

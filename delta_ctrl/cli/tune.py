@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from . import add_command
-from .common import add_json_option, add_robot_option, load_robot, positive_float, positive_int, print_json
+from .common import add_json_option, add_law_options, add_robot_option, load_robot, positive_float, positive_int, print_json
 
 __all__ = ["register", "run", "read_tuning_file"]
 
@@ -37,12 +37,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     sub : argparse._SubParsersAction
         The subparsers of the ``delta-ctrl`` parser.
     """
-    from ..controllers import CONTROL_LAWS, DEFAULT_BOUNDARY_LAYER, SWITCHES  # light: no CasADi graph built
+    from ..controllers import DEFAULT_BOUNDARY_LAYER  # light: no CasADi graph built
 
     p = add_command(sub, "tune")
     p.add_argument("--case", type=int, choices=(1, 2), required=True, help="the paper's case")
-    p.add_argument("--controller", choices=CONTROL_LAWS, default="npd-smc", help="the law to tune (default npd-smc)")
-    p.add_argument("--switch", choices=SWITCHES, default="sign", help="switching function of the SMC laws")
+    add_law_options(p, controller_help="the law to tune (default npd-smc)", switch_help="switching function of the SMC laws")
     p.add_argument("--phi", type=positive_float, default=None,
                    help="fix the boundary layer of sat/tanh [rad/s] (default: searched, from "
                         f"{DEFAULT_BOUNDARY_LAYER:g} in the first candidate)")

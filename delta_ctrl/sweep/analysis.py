@@ -115,6 +115,14 @@ def _interval(v: tuple[float, float, float]) -> dict[str, Any]:
     return {"value": v[0], "ci": [v[1], v[2]]}
 
 
+def _ci_cell(v: dict[str, Any], scale: float = 1e3, fmt: str = ".3f") -> Any:
+    """A statistic and its interval, ``{"value", "ci"}``, as one table cell ``value [lo, hi]`` (default in mm)."""
+    from ..tables import Cell  # noqa: PLC0415
+
+    lo, hi = v["ci"]
+    return Cell(f"{scale * v['value']:{fmt}} [{scale * lo:{fmt}}, {scale * hi:{fmt}}]", numeric=True)
+
+
 def _spearman(x: NDArray[np.float64], y: NDArray[np.float64]) -> float:
     ok = np.isfinite(x) & np.isfinite(y)
     if ok.sum() < 3 or np.ptp(x[ok]) == 0 or np.ptp(y[ok]) == 0:
@@ -352,17 +360,13 @@ class SweepAnalysis:
         -------
         Any
         """
-        from ..tables import Cell, Column, Table
-
-        def ci(v: dict[str, Any]) -> Cell:
-            lo, hi = v["ci"]
-            return Cell(f"{1e3 * v['value']:.3f} [{1e3 * lo:.3f}, {1e3 * hi:.3f}]", numeric=True)
+        from ..tables import Column, Table
 
         rows = []
         for law in self.spec.controllers:
             s = self.controller_stats(case, law)
-            rows.append((LAW_TITLES[law], ci(s["rmse"]["q05"]), ci(s["rmse"]["q50"]), ci(s["rmse"]["q95"]),
-                         ci(s["max_error"]["q95"]), 100 * s["failure_rate"]["value"],
+            mm = [_ci_cell(v) for v in (s["rmse"]["q05"], s["rmse"]["q50"], s["rmse"]["q95"], s["max_error"]["q95"])]
+            rows.append((LAW_TITLES[law], *mm, 100 * s["failure_rate"]["value"],
                          100 * s["saturation_rate"]["value"]))
         cols = (Column("controller"), Column("RMSE 5 %", "mm"), Column("RMSE 50 %", "mm"), Column("RMSE 95 %", "mm"),
                 Column("max error 95 %", "mm"), Column("failed", "%", ".2f"), Column("saturated", "%", ".1f"))
@@ -381,14 +385,10 @@ class SweepAnalysis:
         -------
         Any
         """
-        from ..tables import Cell, Column, Table
+        from ..tables import Column, Table
 
-        def ci(v: dict[str, Any], scale: float, fmt: str) -> Cell:
-            lo, hi = v["ci"]
-            return Cell(f"{scale * v['value']:{fmt}} [{scale * lo:{fmt}}, {scale * hi:{fmt}}]", numeric=True)
-
-        rows = [(key, ci(p["mean"], 1e3, "+.3f"), ci(p["median"], 1e3, "+.3f"),
-                 ci(p["relative_mean_percent"], 1.0, "+.1f"), ci(p["better_share"], 100.0, ".1f"), p["pairs"])
+        rows = [(key, _ci_cell(p["mean"], 1e3, "+.3f"), _ci_cell(p["median"], 1e3, "+.3f"),
+                 _ci_cell(p["relative_mean_percent"], 1.0, "+.1f"), _ci_cell(p["better_share"], 100.0, ".1f"), p["pairs"])
                 for key, p in self.as_paired(case).items()]
         cols = (Column("difference"), Column("mean", "mm"), Column("median", "mm"), Column("mean relative", "%"),
                 Column("NPD+SMC better", "% of scenarios"), Column("pairs", "", "d"))

@@ -51,7 +51,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.special import ndtr, ndtri
 
-from ..config import read_toml
+from ..config import Record, read_toml
 from ..controllers import CONTROL_LAWS, DEFAULT_BOUNDARY_LAYER, SWITCHES
 from ..errors import ConfigError
 from ..gains import PAPER_GAINS_FILE, Gains, load_gains
@@ -171,7 +171,7 @@ class Distribution:
 
 
 @dataclass(frozen=True)
-class SweepSpec:
+class SweepSpec(Record):
     """A robustness sweep: the nominal set-up and a distribution per uncertain parameter.
 
     Build it with :func:`load_scenarios`; :meth:`sample` draws scenarios.
@@ -232,20 +232,6 @@ class SweepSpec:
             "mismatch": self.mismatch.as_dict(), "gains": self.gains.as_dict(),
             "parameters": {k: d.as_dict() for k, d in self.parameters.items()},
         }
-
-    def replace(self, **changes: Any) -> "SweepSpec":
-        """A copy with some fields changed (e.g. ``lead_in`` for the hold study).
-
-        Parameters
-        ----------
-        **changes : Any
-            Fields and their new values.
-
-        Returns
-        -------
-        SweepSpec
-        """
-        return dataclasses.replace(self, **changes)
 
     def columns(self) -> tuple[str, ...]:
         """The names of a scenario's recorded parameters (the columns of :meth:`sample`).

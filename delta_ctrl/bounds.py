@@ -164,6 +164,7 @@ class Bound:
         Returns
         -------
         dict[str, Any]
+            The value, argmax, convergence record (``{checkpoint: value}``), unit and description.
         """
         return {
             "value": self.value,
@@ -200,10 +201,12 @@ class Bounds:
         Parameters
         ----------
         name : str
+            One of :data:`BOUND_NAMES`.
 
         Returns
         -------
         Bound | None
+            The bound, or None when the inputs did not allow it (mu, V_m, alpha, l_d).
         """
         return getattr(self, name)
 
@@ -213,6 +216,7 @@ class Bounds:
         Returns
         -------
         dict[str, float]
+            Value of each computed bound in its SI unit, in the order of :data:`BOUND_NAMES`.
         """
         return {n: b.value for n in BOUND_NAMES if (b := self.get(n)) is not None}
 
@@ -222,6 +226,7 @@ class Bounds:
         Returns
         -------
         dict[str, Any]
+            :meth:`Bound.as_dict` of each computed bound, keyed by name.
         """
         return {n: b.as_dict() for n in BOUND_NAMES if (b := self.get(n)) is not None}
 
@@ -231,6 +236,7 @@ class Bounds:
         Returns
         -------
         list[int]
+            Increasing sample counts, the last one :attr:`samples`.
         """
         return list(dict.fromkeys([c for c in CHECKPOINTS if c < self.samples] + [self.samples]))
 
@@ -244,6 +250,7 @@ class Bounds:
         Returns
         -------
         Table
+            One row per computed bound, with notes on the exact bounds and on mu / (K_c V_m).
         """
         marks = self.checkpoints()
         cols = (Column("bound"), Column("definition"), *[Column(f"n = {m:.0e}", fmt=".6g") for m in marks],
@@ -273,6 +280,7 @@ class Bounds:
         Returns
         -------
         str
+            The table as aligned plain text, one line per bound.
         """
         return self.table().text()
 
@@ -293,10 +301,12 @@ def describe_point(arg: Mapping[str, Any]) -> str:
     Parameters
     ----------
     arg : Mapping[str, Any]
+        A :attr:`Bound.argmax`.
 
     Returns
     -------
     str
+        E.g. ``"x = (12.3, -4.5, -400.0) mm, qd direction (0.10, 0.70, -0.71)"``; ``"n/a"`` when empty.
     """
     if "source" in arg:  # V_m
         return str(arg["source"]) + (f", t = {arg['t']:.4g} s" if arg.get("t") is not None else "")
@@ -1117,6 +1127,7 @@ def sampled_bound(name: str) -> SampledBound:
     Returns
     -------
     SampledBound
+        The stateless bound object of :data:`SAMPLED_BOUNDS`.
 
     Raises
     ------
@@ -1266,12 +1277,17 @@ class BoundsEngine:
         Parameters
         ----------
         names : Sequence[str]
+            Bounds to sample, among beta1, beta2, K_c, K_G, mu, l_d (one sequence serves all).
         n : int
+            Number of Sobol points, >= 1.
         V_m : float, optional
+            The joint speed bound [rad/s]; required for mu and l_d.
         seed : int, optional
             Seed of the random (or scrambled Sobol) draws.
         checkpoints : Sequence[int], optional
+            Sample counts at which the running extreme is recorded (default :data:`CHECKPOINTS`).
         show_progress : bool, optional
+            Progress on stderr; default when stderr is a terminal.
 
         Returns
         -------
@@ -1353,8 +1369,11 @@ class BoundsEngine:
         Parameters
         ----------
         name : str
+            One of beta1, beta2, K_c, K_G, mu, l_d.
         starts : Sequence[dict[str, ndarray]]
+            Starting states (``p`` and the bound's blocks, one row each), e.g. decoded best samples.
         V_m : float, optional
+            The joint speed bound [rad/s] (a parameter of the NLP); required for mu and l_d.
 
         Returns
         -------
@@ -1432,6 +1451,7 @@ class BoundsEngine:
         Returns
         -------
         dict[str, Bound]
+            Each requested bound: the best of samples and refinement, its argmax and convergence record.
         """
         check_samples(samples)
         sampled = self.sample(names, samples, V_m=V_m, seed=seed, show_progress=show_progress)
@@ -1477,11 +1497,14 @@ class BoundsEngine:
         Parameters
         ----------
         argmax : Mapping[str, Any]
+            A :attr:`Bound.argmax` (``q``, ``x``, ``qd_direction``, ``qd``, ``params``, ...).
         V_m : float, optional
+            Rescale the joint speed ``qd`` to this norm [rad/s] (a start for another V_m).
 
         Returns
         -------
         dict[str, ndarray]
+            ``p`` (1, 3) and the blocks found in ``argmax`` (``v``, ``qd``, ``theta``, ``a``, ``c``, ``w``), one row each.
         """
         p = np.asarray(argmax.get("x", argmax["q"]), dtype=float)
         st: dict[str, NDArray[np.float64]] = {"p": p[None, :]}
@@ -1503,11 +1526,14 @@ class BoundsEngine:
         Parameters
         ----------
         name : str
+            One of beta1, beta2, K_c, K_G, mu, l_d.
         argmax : Mapping[str, Any]
+            The bound's reported :attr:`Bound.argmax`.
 
         Returns
         -------
         float
+            The bound's quantity at that point, in its unit (equals :attr:`Bound.value` when it reproduces).
         """
         return float(self.evaluate(name, self.state_of(argmax))[0])
 
@@ -1554,6 +1580,7 @@ def alpha_bound(qd: ArrayLike, qdd: ArrayLike, lam: float, t: ArrayLike | None =
     Returns
     -------
     Bound
+        ``name = "alpha"`` [rad/s^2]; argmax: the sample index, its qd, qdd, lambda and time.
 
     Raises
     ------
@@ -1581,12 +1608,16 @@ def speed_bound(workspace: Workspace, qd: ArrayLike | None = None, t: ArrayLike 
     Parameters
     ----------
     workspace : Workspace
+        Gives V_m itself (``joint_speed_bound``) or its safety factor over the trajectory's peak.
     qd : array_like, optional
+        Desired joint speeds [rad/s], shape (N, 3), when V_m comes from the trajectory.
     t : array_like, optional
+        Sample times [s] of ``qd``, to report when the peak speed is reached.
 
     Returns
     -------
     Bound
+        ``name = "V_m"`` [rad/s]; argmax: its source, the peak sample and its time.
     """
     sb: SpeedBound = workspace.speed_bound(None if qd is None else _samples(qd, "qd"))
     arg = sb.as_dict()
@@ -1678,6 +1709,7 @@ def compute_bounds(
     Returns
     -------
     Bounds
+        The computed bounds (None for those the inputs do not allow), the workspace, mismatch and wall time.
 
     Raises
     ------

@@ -92,6 +92,7 @@ class StudySettings(Record):
         Returns
         -------
         StudySettings
+            The reduced settings.
         """
         return cls(samples=10**4, ensemble=2, envelope_samples=2**10, margin_points=5, sensitivity_ensemble=2,
                    quick=True)
@@ -160,6 +161,7 @@ class CaseStudy:
         Returns
         -------
         CaseStudy
+            The case's trajectory, certificate, comparison and runs.
 
         Raises
         ------
@@ -301,6 +303,7 @@ class DesignStudy:
         Returns
         -------
         DesignStudy
+            The inputs, the engine and both cases' studies.
 
         Raises
         ------
@@ -336,6 +339,7 @@ class DesignStudy:
         Returns
         -------
         dict[str, Path]
+            Role (``"robot"``, ``"gains"``, ``"plant (lab)"``, ``"mismatch"``, ``"case 1"``, ...) to the file.
         """
         return {"robot": self.robot_file, "gains": self.gains_file, f"plant ({self.plant.name})": self.plant_file,
                 "mismatch": self.mismatch_file, **{f"case {c}": case_file(c) for c in self.cases}}

@@ -120,10 +120,12 @@ class Inequality:
         Parameters
         ----------
         margin : float
+            Required relative margin, e.g. 0.1 for 10 %.
 
         Returns
         -------
         bool
+            True when ``(lhs - rhs) / rhs >= margin - 1e-9``.
         """
         return self.holds and self.relative_margin >= margin - _MARGIN_RTOL
 
@@ -133,6 +135,7 @@ class Inequality:
         Returns
         -------
         dict[str, Any]
+            The inequality's id, sides [N m or N m/rad ...], margins, verdict and right-side terms.
         """
         return {
             "id": self.id, "lhs": self.lhs, "rhs": self.rhs, "margin": self.margin,
@@ -291,6 +294,7 @@ class Synthesis:
         Returns
         -------
         dict[str, Any]
+            The margin, the synthesised H [N m], K_pmin [N m/rad], K_dmin [N m s/rad] and notes.
         """
         return {"margin": self.margin, "values": dict(self.values), "status": self.status,
                 "feasible": self.feasible, "headline": self.headline, "torque_limit": self.torque_limit,
@@ -303,10 +307,12 @@ class Synthesis:
         Parameters
         ----------
         given : Gains
+            The gains that were certified, for comparison.
 
         Returns
         -------
         Table
+            One row per synthesised gain.
         """
         rows = tuple((_GAIN_TITLES[k], _INEQ_OF[k], getattr(given, k), v) for k, v in self.values.items())
         return Table((Column("gain"), Column("meets"), Column("given", fmt=".5g"), Column("synthesised", fmt=".5g")),
@@ -337,10 +343,12 @@ class Envelope(Record):
         Parameters
         ----------
         V_m_now : float, optional
+            The current V_m [rad/s], to state how far the envelope reaches beyond it.
 
         Returns
         -------
         list[str]
+            One sentence per limit (V_m, acceleration scaling).
         """
         def amount(v: float | None, unit: str) -> str:
             if v is None:
@@ -386,6 +394,7 @@ class Certificate:
         Returns
         -------
         str
+            ``"CERTIFIED: ..."`` or ``"NOT CERTIFIED: (15) fails by ..."``, naming the worst failure.
         """
         if self.certified:
             worst = min(self.inequalities, key=lambda i: i.relative_margin)
@@ -401,6 +410,7 @@ class Certificate:
         Returns
         -------
         dict[str, tuple[str, float]]
+            Inequality id (``"15"``, ...) to the name and value of its largest right-side term; empty when all hold.
         """
         return {i.id: max(i.terms.items(), key=lambda kv: kv[1]) for i in self.inequalities if not i.holds}
 
@@ -410,6 +420,7 @@ class Certificate:
         Returns
         -------
         Table
+            One row per inequality.
         """
         rows = tuple((f"({i.id})", i.lhs_name, i.lhs, i.rhs, i.margin, Cell(f"{100 * i.relative_margin:+.1f} %", numeric=True),
                       Cell("holds" if i.holds else "fails", "ok" if i.holds else "fail"),
@@ -425,6 +436,7 @@ class Certificate:
         Returns
         -------
         str
+            Several lines for a terminal.
         """
         out = [self.bounds.text(), "", self.table().text()]
         if self.synthesis is not None:
@@ -443,6 +455,7 @@ class Certificate:
         Returns
         -------
         dict[str, Any]
+            Gains, bounds, inequalities, verdict, trajectory summary, synthesis and envelope (when computed).
         """
         return {
             "certified": self.certified,
@@ -469,12 +482,16 @@ def certify(gains: Gains, bounds: Bounds, *, case: int | None = None,
     gains : Gains
         The gains of the laws (10)-(14).
     bounds : Bounds
+        The computed bounds (beta2, K_c, K_G, mu, V_m, alpha, l_d are needed).
     case : int, optional
+        The paper's case, recorded in the certificate.
     trajectory : TrajectorySummary, optional
+        The trajectory the bounds were computed for, recorded in the certificate.
 
     Returns
     -------
     Certificate
+        The three inequalities with margins and terms, and the verdict.
 
     Raises
     ------
@@ -512,6 +529,7 @@ def synthesize(gains: Gains, bound_values: Mapping[str, float],
     Returns
     -------
     Synthesis
+        The smallest gains, with notes (e.g. H beyond the torque limit).
     """
     if not isinstance(gains, Gains):
         raise ConfigError(f"synthesize needs Gains, got {type(gains).__name__}")
@@ -564,11 +582,14 @@ def at_speed(bound_values: Mapping[str, float], V_m: float) -> dict[str, float]:
     Parameters
     ----------
     bound_values : Mapping[str, float]
+        Bound name to value (:meth:`Bounds.values`).
     V_m : float
+        The new joint speed bound [rad/s].
 
     Returns
     -------
     dict[str, float]
+        A copy with V_m replaced and mu scaled as K_c V_m.
 
     Raises
     ------
@@ -618,6 +639,7 @@ class MarginCurve:
         Returns
         -------
         dict[str, Any]
+            ``V_m`` [rad/s] and each inequality's margins as lists.
         """
         return {"V_m": self.V_m.tolist(), "margins": {k: v.tolist() for k, v in self.margins.items()},
                 "relative": {k: v.tolist() for k, v in self.relative.items()}, "l_d": self.l_d.tolist(),
@@ -647,6 +669,7 @@ def margins_against_speed(gains: Gains, bounds: Bounds, engine: BoundsEngine, V_
     Returns
     -------
     MarginCurve
+        The margins of (15)-(17) at each V_m.
     """
     grid = np.asarray(V_m, dtype=float).reshape(-1)
     if grid.size == 0 or not np.all(np.isfinite(grid) & (grid > 0)):
@@ -687,6 +710,7 @@ def envelope(gains: Gains, bounds: Bounds, engine: BoundsEngine, *, qd_d: ArrayL
     Returns
     -------
     Envelope
+        The largest V_m [rad/s] and acceleration scaling, each found by bisection to ``rtol``.
 
     Notes
     -----
@@ -800,6 +824,7 @@ def certify_trajectory(
     Returns
     -------
     Certificate
+        With its bounds, and the synthesis and envelope when asked for.
     """
     engine = engine if engine is not None else BoundsEngine(model, workspace, mismatch)
     bounds = compute_bounds(model, qd_d=qd_d, qdd_d=qdd_d, t=t, lam=gains.lam, samples=samples,

@@ -78,7 +78,9 @@ def protocol_runs(
     traj : Trajectory
         The motion (its ``t[0]`` is where the metrics start).
     gains : Gains
+        The gains of every controller (10)-(14).
     specs : list of ControllerSpec
+        The controllers to run.
     ensemble : int, optional
         Encoder-offset realisations (:meth:`Simulator.ensemble`).
     lead_in : float, optional
@@ -113,6 +115,7 @@ def default_lead_in(gains: Gains) -> float:
     Returns
     -------
     float
+        The hold [s].
     """
     return float(min(20.0, max(1.0, 4.0 / gains.lam)))
 
@@ -131,11 +134,14 @@ def improvement(ours: float, other: float) -> float:
     Parameters
     ----------
     ours : float
+        Our RMSE [m].
     other : float
+        The other law's RMSE [m].
 
     Returns
     -------
     float
+        Per cent; positive when ours is lower.
     """
     return 100.0 * (other - ours) / other
 
@@ -169,10 +175,12 @@ class Comparison:
         Parameters
         ----------
         law : str
+            "npd", "pd-smc" or "npd-smc".
 
         Returns
         -------
         dict[str, float]
+            Metric name to ensemble mean (SI units), plus rmse_std and rmse_ci95 [m].
         """
         return dict(self._statistics[law])
 
@@ -187,10 +195,12 @@ class Comparison:
         Parameters
         ----------
         law : str
+            "npd", "pd-smc" or "npd-smc".
 
         Returns
         -------
         ndarray
+            Shape (ensemble,) [m].
         """
         return self._rmse[law].copy()
 
@@ -213,11 +223,14 @@ class Comparison:
         Parameters
         ----------
         other : str
+            The law compared with.
         law : str, optional
+            The law whose improvement it is (default NPD-SMC).
 
         Returns
         -------
         tuple[float, float]
+            Mean improvement [%] and the half-width of its 95 % interval [%].
         """
         a, b = self.rmse_samples(law), self.rmse_samples(other)
         if len(a) != len(b):
@@ -231,6 +244,7 @@ class Comparison:
         Returns
         -------
         dict[str, dict[str, float]]
+            "npd" and "pd-smc" to ours, ours_ci95, paper_tables and paper_quoted [%].
         """
         paper = {law: PAPER_TABLES[self.case][law][3] for law in CONTROL_LAWS}
         out = {}
@@ -247,6 +261,7 @@ class Comparison:
         Returns
         -------
         tuple[list[str], list[str]]
+            Our order of the laws and the paper's, best first.
         """
         ours = sorted(CONTROL_LAWS, key=lambda law: self.statistics(law)["rmse"])
         paper = sorted(CONTROL_LAWS, key=lambda law: PAPER_TABLES[self.case][law][3])
@@ -258,11 +273,14 @@ class Comparison:
         Parameters
         ----------
         a : str
+            The first law.
         b : str
+            The second law.
 
         Returns
         -------
         tuple[float, float]
+            Mean difference [m] and the half-width of its 95 % interval [m].
         """
         return mean_interval(self.rmse_samples(b) - self.rmse_samples(a))
 
@@ -276,6 +294,7 @@ class Comparison:
         Returns
         -------
         list[tuple[str, str]]
+            Pairs of laws, better first, whose 95 % interval contains 0.
         """
         ours, _ = self.ranking()
         out = []
@@ -291,6 +310,7 @@ class Comparison:
         Returns
         -------
         tuple[str, list[str]]
+            The best law and those tied with it.
         """
         ours, _ = self.ranking()
         tied: list[str] = []
@@ -306,6 +326,7 @@ class Comparison:
         Returns
         -------
         bool | None
+            The verdict on the paper's ranking.
         """
         ours, paper = self.ranking()
         if ours == paper:
@@ -324,6 +345,7 @@ class Comparison:
         Returns
         -------
         dict[str, Any]
+            Case, plant, protocol, per-controller statistics and the paper's values, improvements, ranking.
         """
         ours, paper = self.ranking()
         best, tied = self.winner()
@@ -370,6 +392,7 @@ class Comparison:
         Returns
         -------
         Table
+            One row per controller.
         """
         cols = [Column("")] + [Column(f"{LAW_TITLES[law]} {who}", fmt=".3f" if who == "ours" else ".5f")
                                for law in CONTROL_LAWS for who in ("ours", "paper")]
@@ -400,6 +423,7 @@ class Comparison:
         Returns
         -------
         list[str]
+            One sentence each.
         """
         out = []
         for law in CONTROL_LAWS:
@@ -421,10 +445,12 @@ class Comparison:
         Parameters
         ----------
         other : str
+            The law compared with.
 
         Returns
         -------
         str
+            The phrase, percentages with one decimal.
         """
         mean, hw = self.paired_improvement(other)
         word = "lower" if mean >= 0 else "higher"
@@ -437,6 +463,7 @@ class Comparison:
         Returns
         -------
         str
+            Several lines for a terminal.
         """
         return self.table().text()
 
@@ -449,6 +476,7 @@ class Comparison:
         Returns
         -------
         str
+            One line.
         """
         ours, paper = self.ranking()
         ties = set(self.ties())
@@ -586,6 +614,7 @@ def compare(
     Returns
     -------
     Comparison
+        The three controllers' ensembles, statistics and the paper's tables.
     """
     from .trajectory import case_trajectory
 

@@ -239,6 +239,7 @@ def error_prefix(source: str) -> Iterator[None]:
     Yields
     ------
     None
+        Inside the block, a ConfigError's message gains the prefix.
     """
     try:
         yield
@@ -342,7 +343,9 @@ def check_finite(name: str, value: float) -> None:
     Parameters
     ----------
     name : str
+        The field's name, quoted in the message.
     value : float
+        The value to check (a bool, string or None is not a number).
     """
     if isinstance(value, bool) or not isinstance(value, (int, float)) and not hasattr(value, "__float__"):
         raise ConfigError(f"'{name}' must be a number, got {value!r}")
@@ -360,8 +363,11 @@ def check_positive(name: str, value: float, *, unit: str = "") -> None:
     Parameters
     ----------
     name : str
+        The field's name, quoted in the message.
     value : float
+        The value to check.
     unit : str, optional
+        SI unit printed after the value in the message.
     """
     check_finite(name, value)
     if not value > 0:
@@ -552,6 +558,7 @@ def work_limits() -> WorkLimits:
     Returns
     -------
     WorkLimits
+        The limits of the current context (a ``contextvars`` value: threads and tasks keep their own).
     """
     return _LIMITS.get()
 

@@ -112,10 +112,12 @@ def parameter_vector(gains: Gains, boundary_layer: float = DEFAULT_BOUNDARY_LAYE
     gains : Gains
         The gains of the laws (10)-(14).
     boundary_layer : float, optional
+        phi [rad/s] of sat and tanh, the last entry of p.
 
     Returns
     -------
     ndarray
+        Shape (13,): the gains in :data:`PARAMETER_NAMES` order (SI units), then phi.
     """
     return np.array([getattr(gains, k) for k in PARAMETER_NAMES[:-1]] + [float(boundary_layer)])
 
@@ -132,11 +134,14 @@ def kp_gain(e: Expr, p: Expr) -> Expr:
     Parameters
     ----------
     e : Expr
+        Position error q~ [rad], a CasADi column (or DM).
     p : Expr
+        The parameter vector (:func:`parameter_vector`).
 
     Returns
     -------
     Expr
+        K_p(q~) [N m/rad], the shape of ``e``.
     """
     raw = _p(p, "kp0") * ca.power(ca.fmax(ca.fabs(e), _p(p, "delta1")), _p(p, "alpha1") - 1.0)
     return ca.fmin(ca.fmax(raw, _p(p, "kp_min")), _p(p, "kp_max"))
@@ -150,11 +155,14 @@ def kd_gain(ed: Expr, p: Expr) -> Expr:
     Parameters
     ----------
     ed : Expr
+        Rate error q~dot [rad/s], a CasADi column (or DM).
     p : Expr
+        The parameter vector (:func:`parameter_vector`).
 
     Returns
     -------
     Expr
+        K_d(q~dot) [N m s/rad], the shape of ``ed``.
     """
     raw = _p(p, "kd0") * ca.power(ca.fmax(ca.fabs(ed), _p(p, "delta2")), _p(p, "alpha2") - 1.0)
     return ca.fmin(ca.fmax(raw, _p(p, "kd_min")), _p(p, "kd_max"))
@@ -166,12 +174,16 @@ def switching(s: Expr, switch: str, phi: Expr) -> Expr:
     Parameters
     ----------
     s : Expr
+        The sliding variable s = q~dot + lambda q~ [rad/s].
     switch : str
+        ``"sign"``, ``"sat"`` or ``"tanh"``.
     phi : Expr
+        Boundary layer phi [rad/s] of sat and tanh (unused by sign).
 
     Returns
     -------
     Expr
+        Values in [-1, 1], the shape of ``s``.
     """
     if switch == "sign":
         return ca.sign(s)
@@ -240,10 +252,12 @@ def control_function(spec: ControllerSpec, n: int = 3) -> ca.Function:
     spec : ControllerSpec
         The law and its switching function.
     n : int, optional
+        Number of joints (default 3).
 
     Returns
     -------
     casadi.Function
+        ``tau_<law>_<switch>``: inputs ``e``, ``ed`` (n,) and ``p`` (13,), output ``tau`` (n,) [N m].
     """
     e = ca.SX.sym("e", n)
     ed = ca.SX.sym("ed", n)

@@ -126,6 +126,7 @@ def generate_c(spec: ControllerSpec, gains: Gains | None = None, *, bake_gains: 
     Returns
     -------
     ExportedLaw
+        The generated texts (C source, header, example, README), not yet written anywhere.
     """
     gains = gains if gains is not None else Gains.paper()
     f = step_function(spec, gains if bake_gains else None)
@@ -165,11 +166,15 @@ def export_c(out: str | Path, spec: ControllerSpec, gains: Gains | None = None, 
     Parameters
     ----------
     out : str | Path
+        Directory to write (created, or replaced when it holds a previous export).
     spec : ControllerSpec
         The law and its switching function.
     gains : Gains, optional
+        Gains baked in (with ``bake_gains``) and used by the example; default the paper's.
     bake_gains : bool, optional
+        Compile the gains in as constants instead of taking the parameter vector p.
     gains_source : str, optional
+        Where the gains came from, quoted in the README and the header.
 
     Returns
     -------

@@ -231,6 +231,7 @@ def check_directory_target(path: str | Path, *, force: bool = False, probe: bool
     Returns
     -------
     Path
+        ``path`` as a :class:`~pathlib.Path`.
 
     Raises
     ------

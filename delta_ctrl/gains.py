@@ -97,6 +97,7 @@ class Gains(Record):
         Returns
         -------
         Gains
+            The gains of ``configs/paper_gains.toml``.
         """
         return load_gains(PAPER_GAINS_FILE)
 
@@ -107,10 +108,12 @@ def load_gains(path: str | Path) -> Gains:
     Parameters
     ----------
     path : str | Path
+        The gains file (see ``delta_ctrl/configs/paper_gains.toml``).
 
     Returns
     -------
     Gains
+        The validated gains.
 
     Raises
     ------

@@ -102,11 +102,14 @@ def outward(lo: ArrayLike, hi: ArrayLike) -> tuple[Arr, Arr]:
     Parameters
     ----------
     lo : array_like
+        Lower ends.
     hi : array_like
+        Upper ends, the shape of ``lo``.
 
     Returns
     -------
     tuple[Arr, Arr]
+        ``nextafter(lo, -inf)`` and ``nextafter(hi, +inf)``.
     """
     return _dn(np.asarray(lo, dtype=float)), _up(np.asarray(hi, dtype=float))
 
@@ -365,11 +368,14 @@ class IntervalResult:
         Parameters
         ----------
         i : int
+            The output's index.
         shape : tuple[int, int]
+            Its (rows, cols), e.g. (3, 3) for M.
 
         Returns
         -------
         tuple[Arr, Arr]
+            Lower and upper ends, each (N, rows, cols).
         """
         n = self.lo[i].shape[0]
         rows, cols = shape
@@ -511,10 +517,12 @@ class IntervalFunction:
         Parameters
         ----------
         x : Sequence[array_like]
+            One array per input of the function, each (N, nnz_in_i).
 
         Returns
         -------
         list[Arr]
+            One array per output, (N, nnz_out_i).
         """
         X = [np.atleast_2d(np.asarray(a, dtype=float)) for a in x]
         n = X[0].shape[0]
@@ -615,11 +623,14 @@ class MeanValueForm:
         Parameters
         ----------
         mag : Arr
+            Magnitudes of the Jacobian's enclosure, (N, n_out, n_var).
         width : Arr
+            Half-widths of the boxes, (N, n_var).
 
         Returns
         -------
         Arr
+            Shape (N, n_var), >= 0.
         """
         with np.errstate(invalid="ignore"):
             c = (mag * np.asarray(width)[:, None, :]).max(axis=1)

@@ -139,6 +139,7 @@ class LinearGains:
         Returns
         -------
         str
+            The law, the switching mode and the diagonal of Kp [N m/rad] and Kd [N m s/rad].
         """
         kp, kd = np.diag(self.kp), np.diag(self.kd)
         sw = ("switching term excluded" if self.switching == "excluded"
@@ -169,6 +170,7 @@ def linear_gains(gains: Gains, spec: ControllerSpec | None = None, switching: st
     Returns
     -------
     LinearGains
+        Kp = d tau / d q~ [N m/rad] and Kd = d tau / d q~dot [N m s/rad], each (n, n).
 
     Raises
     ------
@@ -213,6 +215,7 @@ class LinearPlant:
         Returns
         -------
         Any
+            A continuous control.StateSpace with 2n states, n inputs [N m] and 2n outputs [rad, rad/s].
         """
         import control as ct
 
@@ -253,6 +256,7 @@ def linearise_plant(model: DeltaModel, plant: PlantSpec, q: ArrayLike, qd: Array
     Returns
     -------
     LinearPlant
+        M [kg m^2], the stiffness K = d tau / d q [N m/rad] and damping D = d tau / d qd [N m s/rad] at the point.
 
     Raises
     ------
@@ -298,6 +302,7 @@ class SensorChain:
         Returns
         -------
         SensorChain
+            Its encoder resolution, velocity filter cut-off and delay.
         """
         return cls(plant.delay_samples, "true" if plant.ideal_sensors else "filtered", plant.velocity_filter_hz)
 
@@ -312,6 +317,7 @@ class SensorChain:
         Returns
         -------
         float
+            The filter coefficient a in [0, 1) at period dt.
         """
         return filter_coefficient(self.filter_hz, dt)
 
@@ -321,6 +327,7 @@ class SensorChain:
         Returns
         -------
         str
+            Velocity estimate and delay in words, e.g. "filtered difference (f_c = 200 Hz), 1 sample delay".
         """
         v = ("true velocity" if self.velocity == "true" else
              f"filtered difference (f_c {self.filter_hz:g} Hz)" if self.filter_hz else "plain difference")
@@ -356,6 +363,7 @@ class SampledLoop:
         Returns
         -------
         Any
+            A discrete control.StateSpace (period T) with n inputs and n outputs [N m].
         """
         import control as ct
 
@@ -367,6 +375,7 @@ class SampledLoop:
         Returns
         -------
         Any
+            A discrete control.StateSpace: n inputs [N m], 2n outputs (q [rad], qd [rad/s]).
         """
         import control as ct
 
@@ -378,6 +387,7 @@ class SampledLoop:
         Returns
         -------
         Any
+            A discrete control.StateSpace from r [rad] to q [rad], n x n (unit DC gain when the loop tracks).
         """
         cl = self.closed_loop()
         return cl[list(range(self.n)), list(range(self.n))] * self.gains.kp
@@ -388,10 +398,12 @@ class SampledLoop:
         Parameters
         ----------
         i : int
+            The joint, 0 to n - 1.
 
         Returns
         -------
         Any
+            A discrete SISO control.StateSpace, the return ratio at that torque.
         """
         import control as ct
 
@@ -405,6 +417,7 @@ class SampledLoop:
         Returns
         -------
         ndarray
+            Complex, one per state of the closed loop.
         """
         return np.asarray(self.closed_loop().poles())
 
@@ -414,6 +427,7 @@ class SampledLoop:
         Returns
         -------
         float
+            The largest pole modulus.
         """
         return float(np.max(np.abs(self.poles())))
 
@@ -424,14 +438,18 @@ def build_loop(plant: LinearPlant, gains: LinearGains, chain: SensorChain, dt: f
     Parameters
     ----------
     plant : LinearPlant
+        The robot linearised at the operating point.
     gains : LinearGains
+        The law's linear part.
     chain : SensorChain
+        Encoder, velocity estimate and computation delay.
     dt : float
         Control period T [s].
 
     Returns
     -------
     SampledLoop
+        The discrete loop at period dt.
 
     Raises
     ------
@@ -498,6 +516,7 @@ class JointMargins:
         Returns
         -------
         dict[str, Any]
+            The fields: joint (from 0), gain margins (upper, lower), phase margin [deg], stability margin, crossovers [rad/s], delay margin [s].
         """
         return {k: (v if not isinstance(v, float) or math.isfinite(v) else None)
                 for k, v in self.__dict__.items()}
@@ -511,11 +530,14 @@ def frequency_grid(dt: float, n: int = FREQUENCY_POINTS, low: float = 1e-2) -> N
     dt : float
         Sampling period [s].
     n : int, optional
+        Number of frequencies.
     low : float, optional
+        Lowest frequency [rad/s].
 
     Returns
     -------
     ndarray
+        Shape (n,), increasing [rad/s].
     """
     return np.logspace(math.log10(low), math.log10(0.9999 * math.pi / dt), n)
 
@@ -531,11 +553,14 @@ def joint_responses(loop: SampledLoop, omega: NDArray[np.float64]) -> NDArray[np
     Parameters
     ----------
     loop : SampledLoop
+        The sampled loop.
     omega : ndarray
+        Frequencies [rad/s], below the Nyquist frequency pi/T.
 
     Returns
     -------
     ndarray
+        Complex, shape (n, len(omega)): L_i(e^{j omega T}) of each joint loop.
     """
     Lw = np.moveaxis(np.asarray(loop.open_loop().frequency_response(omega).frdata), -1, 0)  # (w, n, n)
     n = loop.n
@@ -566,6 +591,7 @@ def margins_from_response(resp: ArrayLike, omega: ArrayLike, nyquist: complex | 
     Returns
     -------
     JointMargins
+        Gain, phase, delay and stability margins with their crossover frequencies.
     """
     import control as ct
 
@@ -609,11 +635,14 @@ def joint_margins(loop: SampledLoop, omega: NDArray[np.float64] | None = None) -
     Parameters
     ----------
     loop : SampledLoop
+        The sampled loop.
     omega : ndarray, optional
+        Frequencies [rad/s] of the responses (default :func:`frequency_grid` of the loop's period).
 
     Returns
     -------
     tuple of JointMargins
+        One per joint, in order.
     """
     w = frequency_grid(loop.dt) if omega is None else np.asarray(omega, dtype=float)
     if abs(_dt_of(w) - loop.dt) > 1e-9 * loop.dt:
@@ -640,12 +669,17 @@ def largest_stable_period(plant: LinearPlant, gains: LinearGains, chain: SensorC
     Parameters
     ----------
     plant : LinearPlant
+        The robot linearised at the operating point.
     gains : LinearGains
+        The law's linear part.
     chain : SensorChain
+        Encoder, velocity estimate and computation delay (rebuilt at each period).
     dt : float
         Sampling period [s].
     limit : float, optional
+        Largest period searched [s].
     rtol : float, optional
+        Relative tolerance of the bisection on T.
 
     Returns
     -------
@@ -680,15 +714,20 @@ def largest_stable_delay(plant: LinearPlant, gains: LinearGains, chain: SensorCh
     Parameters
     ----------
     plant : LinearPlant
+        The robot linearised at the operating point.
     gains : LinearGains
+        The law's linear part.
     chain : SensorChain
+        Encoder and velocity estimate; its own delay is replaced by the one tried.
     dt : float
         Sampling period [s].
     limit : int, optional
+        Largest delay tried [samples].
 
     Returns
     -------
     int
+        Whole samples; limit when still stable there.
     """
     d = -1
     for k in range(0, limit + 1):
@@ -752,6 +791,7 @@ class PointResult:
         Returns
         -------
         dict[str, Any]
+            The point (name, kind, q, qd, qdd, x, t), its poles, natural frequencies, damping, spectral radius and the margins per joint.
         """
         return {
             "name": self.name, "kind": self.kind, "q": self.q.tolist(), "qd": self.qd.tolist(),
@@ -794,7 +834,9 @@ def analyse_point(model: DeltaModel, plant: PlantSpec, gains: LinearGains, point
     plant : PlantSpec
         The simulated plant (a preset or a realisation).
     gains : LinearGains
+        The law's linear part.
     point : OperatingPoint
+        Where to linearise (q, qd, qdd).
     dt : float
         The control period [s].
     limits : bool
@@ -807,6 +849,7 @@ def analyse_point(model: DeltaModel, plant: PlantSpec, gains: LinearGains, point
     Returns
     -------
     PointResult
+        The point's poles, least damping, spectral radius, joint margins and (with limits) T_max, delay_max.
     """
     with single_blas_thread():
         return _analyse_point(model, plant, gains, point, dt, limits, margins, omega)
@@ -842,10 +885,12 @@ def workspace_corners(workspace: Any) -> NDArray[np.float64]:
     Parameters
     ----------
     workspace : Any
+        A :class:`~delta_ctrl.workspace.Workspace` (cylinder, box or joint box).
 
     Returns
     -------
     ndarray, shape (k, 3)
+        Plate positions [m], or joint angles [rad] for joint boxes.
     """
     region = workspace.region
     if region.kind == "cylinder":
@@ -879,11 +924,14 @@ def operating_points(model: DeltaModel, kinds: Sequence[str], *, trajectory: Any
         Already computed bounds (their beta2 and mu argmax); else computed here with
         ``samples`` Sobol samples.
     samples : int, optional
+        Sobol samples locating the beta2 and mu argmax points.
     trajectory_points : int, optional
+        Samples of the motion taken, evenly spaced in time.
 
     Returns
     -------
     list of OperatingPoint
+        In the order of kinds, each named (e.g. "home", "corner 3", "argmax beta2").
 
     Raises
     ------
@@ -1007,6 +1055,7 @@ class LinearAnalysis:
         Returns
         -------
         dict[str, Any]
+            worst_point, worst_joint, its margins (gain, dB, phase [deg], delay [s], stability), the largest spectral radius, least damping, period_max [s] and delay_max [s, samples]; inf as None.
         """
         w = self.worst
         j = w.worst_joint
@@ -1063,6 +1112,7 @@ class LinearAnalysis:
         Returns
         -------
         str
+            Plain text, several lines.
         """
         s = self.summary()
         lines = [
@@ -1094,6 +1144,7 @@ class LinearAnalysis:
         Returns
         -------
         dict[str, Any]
+            Settings, :meth:`summary` and every point's :meth:`PointResult.as_dict`.
         """
         return {
             "case": self.case, "plant": self.plant, "controller": self.controller.law,
@@ -1120,6 +1171,7 @@ class LinearAnalysis:
         Returns
         -------
         SampledLoop
+            The loop of the worst point, rebuilt (not stored with the analysis).
         """
         w = self.worst
         with single_blas_thread():
@@ -1140,6 +1192,7 @@ class LinearAnalysis:
         Returns
         -------
         Any
+            The matplotlib figure.
         """
         from .plotting import plot_loop
 
@@ -1161,6 +1214,7 @@ class LinearAnalysis:
         Returns
         -------
         Any
+            The matplotlib figure.
         """
         from .plotting import plot_poles
 
@@ -1205,6 +1259,7 @@ def analyse(
     spec : ControllerSpec, optional
         The law (default NPD-SMC with sign).
     switching : {"excluded", "linearised"}
+        The term H sw(s): left out, or its gain H/phi (sat and tanh only).
     kinds : sequence of str
         Among :data:`POINT_KINDS`.
     dt : float
@@ -1214,6 +1269,7 @@ def analyse(
     bounds : Bounds, optional
         Reuse computed bounds for the ``argmax`` points.
     workspace : Workspace, optional
+        Region of the corners and argmax points (default :meth:`Workspace.default`).
     samples : int
         Sobol samples for beta2 and mu when ``bounds`` is not given.
     gains_source : str
@@ -1226,6 +1282,7 @@ def analyse(
     Returns
     -------
     LinearAnalysis
+        Every point's result, the worst one, T_max and delay_max.
     """
     t0 = time.perf_counter()
     model = model if model is not None else DeltaModel()

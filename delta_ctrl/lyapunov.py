@@ -73,6 +73,7 @@ def kp_integral(e: ArrayLike, gains: Gains, *, fixed: bool = False) -> Arr:
     e : array_like
         Position errors [rad].
     gains : Gains
+        The gains of (13) (K_p0, alpha1, delta1, K_pmin, K_pmax).
     fixed : bool
         PD-SMC's fixed gain K_p0 (then ``K_p0 e^2 / 2``).
 
@@ -233,6 +234,7 @@ class LyapunovMonitor:
         Returns
         -------
         matplotlib.figure.Figure
+            The figure holding the two panels.
         """
         import matplotlib.pyplot as plt  # noqa: PLC0415
 
@@ -277,6 +279,7 @@ def lyapunov_monitor(
     model : DeltaModel
         The nominal model (M_n, C_n, G_n).
     gains : Gains
+        The run's gains (K_p, K_d laws (13)-(14), lambda and H of (10)).
     t : array_like, shape (N,)
         Sample times [s].
     q, qd, tau : array_like, shape (N, 3)
@@ -289,10 +292,12 @@ def lyapunov_monitor(
         beta2, K_c, K_G, V_m, alpha, l_d, mu (e.g. :meth:`Bounds.values`) for (25); without
         them only V and Vdot are computed.
     label : str
+        Name of the run, shown in the figure and the tables.
 
     Returns
     -------
     LyapunovMonitor
+        V, its rates and the terms of (24)-(25) at each sample.
 
     Raises
     ------

@@ -63,6 +63,7 @@ def tracking_metrics(x: ArrayLike, x_des: ArrayLike, tau: ArrayLike) -> Metrics:
     Returns
     -------
     Metrics
+        RMSE (34)-(35) [m], largest error [m], RMS and peak torque and chattering [N m].
 
     Raises
     ------

@@ -125,6 +125,7 @@ class Mismatch(Record):
         Returns
         -------
         Mismatch
+            The mismatch of ``configs/mismatch_default.toml``.
         """
         return load_mismatch(MISMATCH_DEFAULT_FILE)
 
@@ -135,6 +136,7 @@ class Mismatch(Record):
         Returns
         -------
         Mismatch
+            Every error, friction and disturbance 0; acceleration through the torque limit.
         """
         zero = {f.name: 0.0 for f in dataclasses.fields(cls) if f.name != "acceleration_bound"}
         return cls(**zero)
@@ -145,6 +147,7 @@ class Mismatch(Record):
         Returns
         -------
         Table
+            One row per field: name, value, unit and what it bounds.
         """
         rows = []
         for name, value in self.as_dict().items():
@@ -168,10 +171,12 @@ class Mismatch(Record):
         Parameters
         ----------
         params : DeltaParams
+            The nominal robot.
 
         Returns
         -------
         tuple[ndarray, ndarray]
+            Lower and upper true masses [kg] (each (6,): the mass fields, then the payload).
         """
         nominal = np.array([getattr(params, n) for n in MASS_FIELDS])
         err = np.array([getattr(self, f"{n}_error") for n in MASS_FIELDS])
@@ -232,10 +237,12 @@ def load_mismatch(path: str | Path) -> Mismatch:
     Parameters
     ----------
     path : str | Path
+        The mismatch file (see ``delta_ctrl/configs/mismatch_default.toml``).
 
     Returns
     -------
     Mismatch
+        The validated mismatch model.
 
     Raises
     ------

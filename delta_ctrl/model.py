@@ -394,6 +394,7 @@ class DeltaModel:
         Returns
         -------
         ndarray
+            ``q`` as a float array of shape (3,) [rad].
 
         Raises
         ------
@@ -622,6 +623,7 @@ class DeltaModel:
         Returns
         -------
         ndarray
+            Shape (3,) [rad].
         """
         return self.ik(HOME_POSITION)
 
@@ -664,6 +666,7 @@ class DeltaModel:
         Returns
         -------
         casadi.Function
+            The mapped Function: each input and output has ``n`` columns.
         """
         key = (name + ("#checked" if checked else ""), int(n))
         fn = self._mapped.get(key)
@@ -786,6 +789,7 @@ class DeltaModel:
         Parameters
         ----------
         Q : array_like
+            Joint angles [rad], shape (N, 3).
 
         Raises
         ------
@@ -800,10 +804,12 @@ class DeltaModel:
         Parameters
         ----------
         X : array_like
+            Plate positions [m], shape (N, 3).
 
         Returns
         -------
         ndarray
+            Joint angles [rad], shape (N, 3), elbow-out branch.
 
         Raises
         ------

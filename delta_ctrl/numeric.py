@@ -164,6 +164,7 @@ class BoundedCache(Generic[K, V]):
         Parameters
         ----------
         key : hashable
+            Identifies the entry.
         build : callable
             Called without arguments when ``key`` is missing.
 
@@ -284,6 +285,7 @@ def cache_dir() -> Path:
     Returns
     -------
     Path
+        The directory (created if missing).
 
     Raises
     ------
@@ -306,6 +308,7 @@ def jit_enabled() -> bool:
     Returns
     -------
     bool
+        True when generated code is compiled to C.
     """
     if os.environ.get("DELTA_CTRL_JIT", "1").strip() in ("0", "false", "no", "off"):
         return False
@@ -318,6 +321,7 @@ def compiler() -> str | None:
     Returns
     -------
     str | None
+        The compiler's command name or path.
     """
     for cand in (os.environ.get("CC"), "gcc", "cc"):
         if cand and shutil.which(cand):

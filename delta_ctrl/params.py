@@ -184,6 +184,7 @@ class DeltaParams(Record):
         Returns
         -------
         DeltaParams
+            The robot of ``configs/paper_robot.toml``.
         """
         return load_params(PAPER_ROBOT_FILE)
 
@@ -194,10 +195,12 @@ class DeltaParams(Record):
         Parameters
         ----------
         name : str
+            A field of :class:`DeltaParams`.
 
         Returns
         -------
         str
+            E.g. ``"m"``, ``"kg"``, ``"kg m^2"``; ``"-"`` for ratios.
         """
         return _UNITS[name]
 
@@ -238,6 +241,7 @@ class DeltaParams(Record):
         Returns
         -------
         tuple[float, float, float]
+            m_nt [kg], I_b [kg m^2], m_g [kg].
         """
         return lumped_masses(
             self.plate_mass, self.payload_mass, self.upper_arm_mass, self.forearm_mass, self.elbow_mass,
@@ -279,6 +283,7 @@ def load_params(path: str | Path) -> DeltaParams:
     Returns
     -------
     DeltaParams
+        The validated robot.
 
     Raises
     ------

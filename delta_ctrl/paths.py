@@ -106,10 +106,12 @@ class Segment:
         Parameters
         ----------
         end : bool
+            Which end.
 
         Returns
         -------
         ndarray
+            Shape (3,), unit length.
         """
         _, ps, _ = self.evaluate(np.array([self.length if end else 0.0]))
         return ps[0]
@@ -120,6 +122,7 @@ class Segment:
         Returns
         -------
         str
+            E.g. ``"line (0, 0, -0.4) -> (0.1, 0, -0.4) m, length 0.1 m"`` (a semi-ellipse adds its height).
         """
         return f"{self.kind} {_fmt(self.p0)} -> {_fmt(self.p1)} m, length {self.length:.6g} m"
 
@@ -214,10 +217,12 @@ class SemiEllipse(Segment):
         Parameters
         ----------
         theta : array_like
+            Angles [rad] in [0, pi].
 
         Returns
         -------
         ndarray
+            Arc lengths [m], the shape of ``theta``.
         """
         return self.b * ellipeinc(np.asarray(theta, dtype=float), self._m)
 
@@ -233,10 +238,12 @@ class SemiEllipse(Segment):
         Parameters
         ----------
         s : array_like
+            Arc lengths [m] in [0, length].
 
         Returns
         -------
         ndarray
+            Angles [rad], the shape of ``s``.
         """
         sa = np.clip(np.atleast_1d(np.asarray(s, dtype=float)), 0.0, self.length)
         lo = np.zeros_like(sa)
@@ -338,11 +345,14 @@ class CompositePath:
         Parameters
         ----------
         s : array_like
+            Global arc lengths [m].
         side : str, optional
+            ``"right"``: the segment that starts at a junction; ``"left"``: the one that ends there.
 
         Returns
         -------
         ndarray
+            Segment indices, the shape of ``s``.
         """
         sa = np.atleast_1d(np.asarray(s, dtype=float))
         idx = np.searchsorted(self.breaks, sa, side="right" if side == "right" else "left") - 1
@@ -364,6 +374,7 @@ class CompositePath:
         Returns
         -------
         p, ps, pss : ndarray, shape (n, 3)
+            Position [m], unit tangent dp/ds and curvature vector d^2p/ds^2 [1/m].
         """
         if side not in ("right", "left"):
             raise ConfigError(f"side must be 'right' or 'left', got {side!r}")
@@ -387,10 +398,12 @@ class CompositePath:
         Parameters
         ----------
         n : int
+            Number of grid points (at least one per junction).
 
         Returns
         -------
         ndarray
+            Increasing arc lengths [m], from 0 to :attr:`length`.
         """
         nseg = len(self.segments)
         if n < nseg + 1:
@@ -430,6 +443,7 @@ class CompositePath:
         Returns
         -------
         str
+            The name, segment count and length, one line per segment, then the stops [m].
         """
         lines = [f"{self.name}: {len(self.segments)} segments, length {self.length:.6g} m"]
         lines += [f"  {k + 1}. {s.describe()}" for k, s in enumerate(self.segments)]
@@ -448,6 +462,7 @@ def paper_path() -> CompositePath:
     Returns
     -------
     CompositePath
+        Semi-ellipse, line, semi-ellipse, with stops at the junctions.
     """
     a, b, c, d = (0.0, 0.0, -0.37), (0.08, 0.08, -0.37), (0.08, 0.08, -0.43), (0.0, 0.0, -0.43)
     return CompositePath([SemiEllipse(a, b, 0.03), Line(b, c), SemiEllipse(c, d, 0.03)], name="paper path")
@@ -480,10 +495,12 @@ def load_path(path: str | Path) -> CompositePath:
     Parameters
     ----------
     path : str | Path
+        The path file (TOML).
 
     Returns
     -------
     CompositePath
+        The validated path (segments joined end to start).
 
     Raises
     ------

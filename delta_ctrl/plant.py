@@ -57,13 +57,18 @@ def friction_torque(qd: Expr, viscous: Expr, coulomb: Expr, smoothing: Expr) -> 
     Parameters
     ----------
     qd : Expr
+        Joint rates [rad/s].
     viscous : Expr
+        b [N m s/rad].
     coulomb : Expr
+        f_c [N m].
     smoothing : Expr
+        v_s [rad/s] of the tanh (the Coulomb term's width).
 
     Returns
     -------
     Expr
+        The torque [N m], the shape of ``qd``.
     """
     return viscous * qd + coulomb * ca.tanh(qd / smoothing)
 
@@ -74,12 +79,16 @@ def encoder_reading(q: Expr, offset: Expr, resolution: Expr) -> Expr:
     Parameters
     ----------
     q : Expr
+        True joint angles [rad].
     offset : Expr
+        o, where the counts lie [rad].
     resolution : Expr
+        Delta, one count [rad].
 
     Returns
     -------
     Expr
+        The reading [rad], the shape of ``q``.
     """
     return resolution * ca.floor((q - offset) / resolution + 0.5) + offset
 
@@ -90,12 +99,14 @@ def filter_coefficient(cutoff_hz: float, dt: float) -> float:
     Parameters
     ----------
     cutoff_hz : float
+        f_c [Hz]; 0 for no filter.
     dt : float
         Sampling period [s].
 
     Returns
     -------
     float
+        a in [0, 1).
     """
     return math.exp(-2.0 * math.pi * cutoff_hz * dt) if cutoff_hz > 0 else 0.0
 
@@ -196,6 +207,7 @@ class PlantSpec:
         Returns
         -------
         dict[str, Any]
+            Field name to value: quantised or not, ideal sensors, delay, saturation, ...
         """
         return {name: getattr(self, name) for name in STRUCTURE_FIELDS}
 
@@ -205,10 +217,12 @@ class PlantSpec:
         Parameters
         ----------
         nominal : DeltaParams
+            The robot file's (nominal) robot.
 
         Returns
         -------
         DeltaParams
+            The robot the plant simulates.
         """
         return nominal.perturbed({name: getattr(self, f"{name}_error") for name in MASS_FIELDS}, self.payload_mass)
 
@@ -218,10 +232,12 @@ class PlantSpec:
         Parameters
         ----------
         qd : casadi.SX
+            Joint rates [rad/s].
 
         Returns
         -------
         casadi.SX
+            The friction torque [N m], the shape of ``qd``.
         """
         return friction_torque(qd, self.viscous_friction, self.coulomb_friction, self.friction_smoothing)
 
@@ -240,11 +256,14 @@ class PlantSpec:
         Parameters
         ----------
         q : casadi.SX
+            True joint angles [rad].
         offset : casadi.SX | float, optional
+            Where the encoder's counts lie [rad].
 
         Returns
         -------
         casadi.SX
+            The reading [rad], the shape of ``q``.
         """
         if self.encoder_counts == 0:
             return q
@@ -261,6 +280,7 @@ class PlantSpec:
         Returns
         -------
         float
+            a in [0, 1).
         """
         return filter_coefficient(self.velocity_filter_hz, dt)
 
@@ -270,10 +290,12 @@ class PlantSpec:
         Parameters
         ----------
         t : casadi.SX | float
+            Time [s] (a row of times gives a column per time).
 
         Returns
         -------
         casadi.SX
+            w [N m], 3 rows.
         """
         w = 2.0 * math.pi * self.disturbance_frequency
         return self.disturbance_amplitude * ca.vertcat(
@@ -287,10 +309,12 @@ def plant_file(name: str) -> Path:
     Parameters
     ----------
     name : str
+        A preset, ``"nominal"`` or ``"lab"``.
 
     Returns
     -------
     Path
+        ``configs/plant_<name>.toml`` inside the package.
     """
     return Path(str(resources.files("delta_ctrl") / "configs" / f"plant_{name}.toml"))
 
@@ -301,10 +325,12 @@ def load_plant(name_or_path: str | Path) -> PlantSpec:
     Parameters
     ----------
     name_or_path : str | Path
+        ``"nominal"``, ``"lab"`` or a plant file.
 
     Returns
     -------
     PlantSpec
+        The validated plant.
 
     Raises
     ------

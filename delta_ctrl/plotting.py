@@ -88,9 +88,10 @@ def style() -> Iterator[None]:
     backend, which switches interactive mode on; restoring all rcParams would switch it
     off again, and no later figure of the notebook would be displayed.
 
-    Returns
-    -------
-    Iterator[None]
+    Yields
+    ------
+    None
+        Inside the block, figures are drawn with :data:`STYLE`.
     """
     saved = {k: matplotlib.rcParams[k] for k in STYLE}
     matplotlib.rcParams.update(STYLE)
@@ -107,14 +108,20 @@ def new_figure(rows: int, cols: int = 1, *, width: float = 7.0, row_height: floa
     Parameters
     ----------
     rows : int
+        Rows of axes.
     cols : int, optional
+        Columns of axes.
     width : float, optional
+        Figure width [in] (the report's text width by default).
     row_height : float, optional
+        Height of each row [in].
     sharex : bool, optional
+        Axes share the x axis (a time axis, typically).
 
     Returns
     -------
     tuple[Any, Any]
+        The matplotlib figure and its array of axes, shape (rows, cols).
     """
     with style():
         fig, axes = plt.subplots(rows, cols, figsize=(width, row_height * rows), sharex=sharex,
@@ -128,9 +135,13 @@ def limit_line(ax: Any, value: float, *, symmetric: bool = False, label: str | N
     Parameters
     ----------
     ax : Any
+        The matplotlib axes.
     value : float
+        The limit, in the axes' unit.
     symmetric : bool, optional
+        Also draw the line at -value.
     label : str, optional
+        Legend label of the line (None: not in the legend).
     """
     if not value < float("inf"):
         return
@@ -147,11 +158,14 @@ def save_figure(fig: Any, path: str | Path) -> Path:
     Parameters
     ----------
     fig : Any
+        The matplotlib figure.
     path : str | Path
+        The file; its extension (.png, .svg, .pdf) chooses the format.
 
     Returns
     -------
     Path
+        path as a :class:`~pathlib.Path`.
     """
     target = Path(path)
     fmt = target.suffix.lstrip(".") or "png"
@@ -168,6 +182,7 @@ def figure_svg(fig: Any, *, close: bool = True) -> str:
     Parameters
     ----------
     fig : matplotlib.figure.Figure
+        The figure to render.
     close : bool
         Close the figure afterwards (default), freeing its memory.
 
@@ -288,6 +303,7 @@ def plot_trajectories(trajectories: Sequence[Any], *, title: str | None = None) 
     Returns
     -------
     matplotlib.figure.Figure
+        The figure (nothing is shown or saved).
     """
     import numpy as np  # noqa: PLC0415
     from matplotlib.lines import Line2D  # noqa: PLC0415
@@ -362,10 +378,12 @@ def plot_tracking_errors(results: Sequence[Any], *, title: str | None = None) ->
     results : sequence of SimResult
         Typically NPD, PD-SMC and NPD-SMC on one case, overlaid.
     title : str, optional
+        Figure title (default "Tracking errors").
 
     Returns
     -------
     matplotlib.figure.Figure
+        Three panels (x, y, z), one line per run.
     """
     fig, axes = new_figure(3, 1)
     _plot_series(results, axes[:, 0], lambda r: 1e3 * r.errors, "{axis} error\n[mm]")
@@ -380,12 +398,16 @@ def plot_torques(results: Sequence[Any], *, title: str | None = None, limit: flo
     Parameters
     ----------
     results : Sequence[Any]
+        Runs (:class:`~delta_ctrl.simulate.SimResult`), one line each per panel.
     title : str, optional
+        Figure title (default "Joint torques").
     limit : float, optional
+        Torque limit [N m], drawn as dashed lines at +- limit.
 
     Returns
     -------
     Any
+        The matplotlib figure, one panel per joint.
     """
     fig, axes = new_figure(3, 1)
     _plot_series(results, axes[:, 0], lambda r: r.tau, "joint {i} torque\n[N m]",
@@ -401,11 +423,14 @@ def plot_simulation(results: Sequence[Any], *, title: str | None = None) -> Any:
     Parameters
     ----------
     results : Sequence[Any]
+        Runs (:class:`~delta_ctrl.simulate.SimResult`).
     title : str, optional
+        Figure title (default "Closed-loop run").
 
     Returns
     -------
     Any
+        The matplotlib figure: three error panels [mm], three torque panels [N m].
     """
     fig, axes = new_figure(6, 1, row_height=1.5)
     _plot_series(results, axes[:3, 0], lambda r: 1e3 * r.errors, "{axis} error [mm]")
@@ -421,11 +446,14 @@ def plot_paths_3d(results: Sequence[Any], *, title: str | None = None) -> Any:
     Parameters
     ----------
     results : Sequence[Any]
+        Runs (:class:`~delta_ctrl.simulate.SimResult`); the first one's desired path is drawn too.
     title : str, optional
+        Figure title (default "Plate path: desired and actual").
 
     Returns
     -------
     Any
+        The matplotlib figure (one 3D axes).
     """
     with style():
         fig = plt.figure(figsize=(6.0, 4.8), constrained_layout=True)
@@ -451,12 +479,16 @@ def plot_gain_curves(gains: Any, *, e_max: float = 2.0, ed_max: float = 4.0) -> 
     Parameters
     ----------
     gains : Any
+        The :class:`~delta_ctrl.gains.Gains`.
     e_max : float, optional
+        Largest position error shown [rad].
     ed_max : float, optional
+        Largest rate error shown [rad/s].
 
     Returns
     -------
     Any
+        The matplotlib figure: K_p [N m/rad] and K_d [N m s/rad] against the error.
     """
     import numpy as np  # noqa: PLC0415
 
@@ -495,10 +527,12 @@ def plot_margins(curves: Mapping[str, Any], *, title: str | None = None) -> Any:
     curves : mapping of str to MarginCurve
         Label (e.g. ``"case 1"``) to :class:`~delta_ctrl.certificate.MarginCurve`.
     title : str, optional
+        Figure title (default names the inequalities).
 
     Returns
     -------
     matplotlib.figure.Figure
+        One panel per inequality, margins [N m] against V_m [rad/s].
     """
     import numpy as np  # noqa: PLC0415
 
@@ -536,10 +570,12 @@ def plot_loop(omega: Any, responses: Sequence[Any], dt: float, *, title: str | N
     dt : float
         The control period [s] (marks the Nyquist frequency).
     title : str, optional
+        Figure title (default says where the loops are broken).
 
     Returns
     -------
     matplotlib.figure.Figure
+        Magnitude [dB], phase [deg] and Nyquist panels, one curve per joint.
     """
     import numpy as np  # noqa: PLC0415
 
@@ -586,10 +622,12 @@ def plot_poles(trajectory: Sequence[Any], points: Sequence[Any] = (), *, title: 
     points : sequence of PointResult, optional
         Named points, drawn in the z-plane as crosses.
     title : str, optional
+        Figure title (default "Poles of the sampled-data loop along the trajectory").
 
     Returns
     -------
     matplotlib.figure.Figure
+        The z-plane with the unit circle, and spectral radius and least damping against time.
     """
     import numpy as np  # noqa: PLC0415
 
@@ -642,10 +680,12 @@ def plot_tuning_convergence(results: Any, *, title: str | None = None) -> Any:
     results : TuningResult or mapping of str to TuningResult
         One run, or several labelled runs on the same axes.
     title : str, optional
+        Axes title (default "Tuning: convergence").
 
     Returns
     -------
     matplotlib.figure.Figure
+        The best objective so far [mm] against the number of candidates evaluated.
     """
     runs, fig, ax = _tuning_axes(results, 2.6)
     with style():
@@ -670,11 +710,14 @@ def plot_tuning_front(results: Any, *, title: str | None = None) -> Any:
     Parameters
     ----------
     results : TuningResult or mapping of str to TuningResult
+        One tuning, or several by label (one colour each).
     title : str, optional
+        Axes title (default "Tuning: tracking against the margin of (15)").
 
     Returns
     -------
     matplotlib.figure.Figure
+        One point per candidate: margin of (15) [%] against RMSE [mm, log].
     """
     runs, fig, ax = _tuning_axes(results, 2.8)
     with style():

@@ -127,6 +127,7 @@ def kernel_available() -> bool:
     Returns
     -------
     bool
+        False when the numpy reference runs instead.
     """
     return jit_enabled() and _kernel() is not None
 

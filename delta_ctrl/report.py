@@ -112,6 +112,7 @@ class ReportSection:
         Returns
         -------
         Section
+            The section's heading and blocks.
         """
         if self.builder is None:
             raise ConfigError(f"section {self.anchor!r} is built by build_report")
@@ -207,10 +208,12 @@ class DesignReport:
         Parameters
         ----------
         anchor : str
+            The section's anchor (e.g. ``"certificate"``).
 
         Returns
         -------
         Section
+            The section.
         """
         for s in self.sections:
             if s.anchor == anchor:
@@ -223,6 +226,7 @@ class DesignReport:
         Returns
         -------
         str
+            The HTML text.
         """
         return render_html(self)
 
@@ -232,11 +236,14 @@ class DesignReport:
         Parameters
         ----------
         out : str | Path, optional
+            The directory to write (replaced atomically).
         formats : Iterable[str], optional
+            ``"html"`` and/or ``"pdf"``.
 
         Returns
         -------
         dict[str, Path]
+            Format to the file written.
         """
         return write_report(self, out, formats)
 
@@ -248,10 +255,12 @@ def sha256_file(path: str | Path) -> str:
     Parameters
     ----------
     path : str | Path
+        The file.
 
     Returns
     -------
     str
+        64 hexadecimal digits.
     """
     h = hashlib.sha256()
     with open(path, "rb") as fh:
@@ -276,10 +285,12 @@ def terminal_progress(stream: TextIO | None = None) -> Callable[[str], None] | N
     Parameters
     ----------
     stream : TextIO, optional
+        Where to print (default ``sys.stderr``).
 
     Returns
     -------
     Callable[[str], None] | None
+        The printer (one line per stage, with the elapsed time), or None.
     """
     out = stream if stream is not None else sys.stderr
     if not (hasattr(out, "isatty") and out.isatty()):
@@ -334,6 +345,7 @@ def build_report(
     Returns
     -------
     DesignReport
+        The study and its built sections.
 
     Raises
     ------
@@ -812,6 +824,7 @@ def render_html(report: DesignReport) -> str:
     Parameters
     ----------
     report : DesignReport
+        The built report.
 
     Returns
     -------
@@ -876,10 +889,12 @@ def render_pdf(html_text: str) -> bytes:
     Parameters
     ----------
     html_text : str
+        The HTML document (:func:`render_html`).
 
     Returns
     -------
     bytes
+        The PDF file's content.
 
     Raises
     ------
@@ -904,10 +919,12 @@ def parse_formats(formats: str | Iterable[str]) -> tuple[str, ...]:
     Parameters
     ----------
     formats : str | Iterable[str]
+        Comma-separated names or a sequence of them.
 
     Returns
     -------
     tuple[str, ...]
+        E.g. ``("html", "pdf")``.
 
     Raises
     ------
@@ -934,6 +951,7 @@ def write_report(report: DesignReport, out: str | Path = DEFAULT_OUT,
     Parameters
     ----------
     report : DesignReport
+        The built report.
     out : str or Path
         The report directory (default ``reports/latest``); its parent must exist.
     formats : str or iterable of str

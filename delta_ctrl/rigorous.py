@@ -133,11 +133,14 @@ def spectral_norm_upper(lo: Arr, hi: Arr) -> Arr:
     Parameters
     ----------
     lo : Arr
+        Lower ends of the entries, (N, m, n).
     hi : Arr
+        Upper ends, the shape of ``lo``.
 
     Returns
     -------
     Arr
+        Shape (N,): an upper bound of the 2-norm of every matrix in each box.
     """
     c, r = _sym_center_radius(lo, hi)
     n = max(c.shape[1:])
@@ -221,6 +224,7 @@ def branch_and_bound(upper: BoxBound, point: Callable[[Arr], Arr], lo: ArrayLike
     Returns
     -------
     BranchResult
+        The best point value, its point, the certified maximum, boxes, time and convergence.
 
     Raises
     ------
@@ -340,6 +344,7 @@ class RigorousBound:
         Returns
         -------
         dict[str, Any]
+            The fields of the enclosure, the best point as a list.
         """
         return {"best": self.best, "certified": self.certified, "gap": self.gap, "boxes": self.boxes,
                 "seconds": self.seconds, "converged": self.converged, "tolerance": self.tolerance,
@@ -362,6 +367,7 @@ class RigorousBounds:
         Returns
         -------
         dict[str, float]
+            Bound name to its certified side (an upper bound of a maximum, a lower bound of beta1).
         """
         return {k: b.certified for k, b in self.bounds.items()}
 
@@ -371,10 +377,12 @@ class RigorousBounds:
         Parameters
         ----------
         name : str
+            A name of :data:`~delta_ctrl.bounds.BOUND_NAMES`.
 
         Returns
         -------
         RigorousBound | None
+            The enclosure.
         """
         return self.bounds.get(name)
 
@@ -389,6 +397,7 @@ class RigorousBounds:
         Returns
         -------
         list[list[Any]]
+            One row per computed bound.
         """
         return [[k, b.best, b.certified, f"{100 * b.gap:.2f} %", b.boxes, f"{b.seconds:.2f}",
                  b.converged] for k, b in self.bounds.items()]
@@ -399,10 +408,12 @@ class RigorousBounds:
         Parameters
         ----------
         sampled : Mapping[str, float], optional
+            The sampled values (:meth:`Bounds.values`), for the side-by-side column.
 
         Returns
         -------
         Table
+            One row per bound.
         """
         sampled = sampled or {}
         rows = []
@@ -423,10 +434,12 @@ class RigorousBounds:
         Parameters
         ----------
         sampled : Mapping[str, float], optional
+            The sampled values, for the side-by-side column.
 
         Returns
         -------
         str
+            Several lines.
         """
         return self.table(sampled).text()
 
@@ -436,6 +449,7 @@ class RigorousBounds:
         Returns
         -------
         dict[str, Any]
+            Bound name to :meth:`RigorousBound.as_dict`, plus ``tolerance`` and ``seconds``.
         """
         return {"tolerance": self.tolerance, "seconds": self.seconds, "notes": list(self.notes),
                 "bounds": {k: b.as_dict() for k, b in self.bounds.items()}}
@@ -485,6 +499,7 @@ class RigorousEngine:
         Returns
         -------
         tuple[Arr, Arr, casadi.SX, casadi.SX]
+            The root box's lower and upper corners, the coordinates' symbol (3,) and the joint angles [rad] as its expression.
         """
         reg = self.workspace.region
         u = ca.SX.sym("u", 3)
@@ -504,10 +519,12 @@ class RigorousEngine:
         Parameters
         ----------
         U : Arr
+            Coordinates of the domain, (N, >= 3).
 
         Returns
         -------
         Arr
+            Shape (N, 3): plate positions [m] or joint angles [rad].
         """
         reg = self.workspace.region
         if isinstance(reg, CylinderRegion):
@@ -650,6 +667,7 @@ class RigorousEngine:
         Parameters
         ----------
         name : str
+            beta1, beta2, K_c, K_G, mu or l_d.
         sampled : Bound, optional
             The sampled (and refined) value: the initial best, for pruning.
         V_m : float, optional
@@ -666,6 +684,7 @@ class RigorousEngine:
         Returns
         -------
         RigorousBound
+            The best value found, the certified side, the gap, the boxes used and the time.
         """
         prog = _progress(show_progress, name)
         lo, hi, _, _ = self.domain()
@@ -774,6 +793,7 @@ def rigorous_bounds(bounds: Bounds, engine: BoundsEngine, *, names: Sequence[str
     Returns
     -------
     RigorousBounds
+        One enclosure per bound computed.
     """
     t0 = time.perf_counter()
     show = sys.stderr.isatty() if show_progress is None else show_progress

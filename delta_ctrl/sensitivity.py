@@ -124,6 +124,7 @@ class Sensitivity:
         Returns
         -------
         Table
+            One row per reading.
         """
         cols = (Column("hold [s]", fmt="g"), Column("gains act on"), Column("switch"),
                 *[Column(f"{LAW_TITLES[law]} RMSE [mm]") for law in CONTROL_LAWS],
@@ -149,6 +150,7 @@ class Sensitivity:
         Returns
         -------
         list[tuple[str, int, int]]
+            Each statement, the number of readings where it holds, and the number of readings.
         """
         cs = list(self.comparisons.values())
         paper = sorted(CONTROL_LAWS, key=lambda law: PAPER_TABLES[self.case][law][3])
@@ -183,6 +185,7 @@ class Sensitivity:
         Returns
         -------
         list[str]
+            One sentence per conclusion.
         """
         out = []
         for text, k, n in self.conclusions():
@@ -200,6 +203,7 @@ class Sensitivity:
         Returns
         -------
         str
+            Several lines for a terminal.
         """
         return self.table().text() + "\n\n" + "\n".join(self.conclusion_lines())
 
@@ -212,6 +216,7 @@ class Sensitivity:
         Returns
         -------
         dict[str, Any]
+            Case, plant, the default reading, per reading the statistics, and the conclusions.
         """
         return {
             "case": self.case, "plant": self.plant, "ensemble": self.ensemble,
@@ -280,6 +285,7 @@ def sensitivity(
     Returns
     -------
     Sensitivity
+        The comparison under each reading.
 
     Raises
     ------

@@ -167,10 +167,12 @@ class Reference:
         Parameters
         ----------
         traj : _TrajectoryLike
+            Anything with t (N,) [s], q (N, 3) [rad], qd (N, 3) [rad/s] and x (N, 3) [m], e.g. a :class:`~delta_ctrl.trajectory.Trajectory`.
 
         Returns
         -------
         Reference
+            The same samples as float arrays.
         """
         return cls(np.asarray(traj.t, float), np.asarray(traj.q, float),
                    np.asarray(traj.qd, float), np.asarray(traj.x, float))
@@ -184,10 +186,12 @@ class Reference:
         Parameters
         ----------
         duration : float
+            Length of the hold [s], >= 0 (rounded to whole periods).
 
         Returns
         -------
         Reference
+            The longer reference (self when the lead-in rounds to no sample).
         """
         n0 = int(round(duration / self.dt))
         if duration < 0:
@@ -210,12 +214,16 @@ class Reference:
         model : DeltaModel
             The robot's model.
         x : array_like
+            Plate position [m], 3 entries (must be reachable).
         duration : float
+            How long [s]; the reference has round(duration / dt) + 1 samples.
         dt : float, optional
+            Sample period [s] (default the control period, 1 ms).
 
         Returns
         -------
         Reference
+            Constant q and x, zero speed, times from 0.
         """
         q = model.ik(x)
         n = int(round(duration / dt)) + 1
@@ -272,10 +280,12 @@ class SimResult:
         Parameters
         ----------
         t0 : float
+            Start time [s] of the part kept (samples at or after it, within rounding).
 
         Returns
         -------
         SimResult
+            The shorter run; info["from"] records t0.
         """
         k = int(np.searchsorted(self.t, t0 - 1e-9 * max(1.0, abs(t0))))
         cut = {name: getattr(self, name)[k:] for name in ("t", "q", "qd", "tau", "x", "x_des", "q_des")}
@@ -299,6 +309,7 @@ class SimResult:
         Returns
         -------
         LyapunovMonitor
+            V, its rates and the terms of (24)-(25) at each sample of the run.
         """
         from .lyapunov import lyapunov_monitor  # noqa: PLC0415
 
@@ -312,6 +323,7 @@ class SimResult:
         Returns
         -------
         Metrics
+            The run's figures in SI units (m, N m).
         """
         return tracking_metrics(self.x, self.x_des, self.tau)
 
@@ -326,6 +338,7 @@ class SimResult:
         Returns
         -------
         Any
+            The matplotlib figure.
         """
         from .plotting import plot_simulation
 
@@ -337,10 +350,12 @@ class SimResult:
         Parameters
         ----------
         path : str | Path
+            The file to write (replaced atomically if it exists).
 
         Returns
         -------
         Path
+            path as a :class:`~pathlib.Path`.
         """
         arrays = dict(t=self.t, q=self.q, qd=self.qd, tau=self.tau, x=self.x, x_des=self.x_des,
                       q_des=self.q_des, errors=self.errors, law=self.controller.law,
@@ -547,11 +562,14 @@ class Simulator:
         spec : ControllerSpec
             The law and its switching function.
         encoder_offset : array_like, optional
+            Where the encoder's counts lie [rad], 3 entries (default zeros).
         plant : PlantSpec, optional
+            A realisation of the simulator's plant structure (default the simulator's plant).
 
         Returns
         -------
         ndarray
+            1-d: gains and phi (13), the law selection, the offsets (3), then the plant vector.
         """
         return np.concatenate([self._control_vector(gains, spec, encoder_offset), self.plant_vector(plant)])
 
@@ -573,12 +591,16 @@ class Simulator:
         Parameters
         ----------
         reference : Reference
+            The run's reference; the state starts at its first sample.
         encoder_offset : array_like, optional
+            Where the encoder's counts lie [rad], 3 entries (default zeros).
         plant : PlantSpec, optional
+            Its encoder resolution (default the simulator's plant).
 
         Returns
         -------
         ndarray
+            Shape (15,): q [rad], qd [rad/s], the encoder reading q_m [rad], the velocity estimate [rad/s], the held torque (zeros) [N m].
         """
         q0, qd0 = reference.q[0], reference.qd[0]
         offset = np.zeros(3) if encoder_offset is None else np.asarray(encoder_offset, dtype=float)
@@ -592,12 +614,14 @@ class Simulator:
         Parameters
         ----------
         n : int
+            Number of offsets.
         seed : int, optional
             Seed of the random (or scrambled Sobol) draws.
 
         Returns
         -------
         ndarray
+            Shape (n, 3) [rad].
         """
         rng = np.random.default_rng(seed)
         return rng.uniform(0.0, 1.0, (n, 3)) * self.plant.encoder_resolution
@@ -647,6 +671,7 @@ class Simulator:
         Returns
         -------
         SimResult
+            The run sampled at the control period: q, qd, tau, x and the reference.
 
         Raises
         ------
@@ -678,31 +703,24 @@ class Simulator:
 
         Parameters
         ----------
-        reference : Reference | _TrajectoryLike
+        reference : Reference or Trajectory
+            The desired motion, sampled at ``dt``.
         gains : Gains
-            The gains of the laws (10)-(14).
-        specs : Sequence[ControllerSpec]
-        n : int, optional
-        seed : int, optional
-            Seed of the random (or scrambled Sobol) draws.
+            The gains of the laws (10)-(14), the same for every run.
+        specs : sequence of ControllerSpec
+            The controllers (law, switching function, phi) to run.
+        n : int
+            Realisations per controller (1 with an exact sensor).
+        seed : int
+            Seed of the encoder offsets.
+        check : bool
+            Raise on a diverging run (default); else mark it (:meth:`run_many`).
 
         Returns
         -------
         list of list of SimResult
             ``result[k][j]``: controller ``specs[k]``, realisation j; all realisations of all
             controllers run in one batched call.
-
-        Parameters
-        ----------
-        reference : Reference or Trajectory
-        gains : Gains
-        specs : sequence of ControllerSpec
-        n : int
-            Realisations per controller.
-        seed : int
-            Seed of the encoder offsets.
-        check : bool
-            Raise on a diverging run (default); else mark it (:meth:`run_many`).
         """
         if n < 1:
             raise ConfigError(f"an ensemble needs n >= 1 runs, got {n}")
@@ -733,12 +751,17 @@ class Simulator:
         the measurement decides, not that figure. A single run is one call of the compiled
         chunks chained (no mapping).
 
+        Every argument is per run; a sequence of length 1 is used for every run, so
+        (gain set x realisation) batches are the outer product laid out by the caller.
+
         Parameters
         ----------
         reference : Reference or Trajectory
             The desired motion, sampled at ``dt``.
         gains : sequence of Gains
+            The gains of each run (10)-(14).
         specs : sequence of ControllerSpec
+            The controller of each run (law, switching function, phi).
         disturbances : sequence of array_like (N, 3) or None, optional
             An extra w(t) [N m] per run, added to its plant's own.
         encoder_offsets : sequence of array_like (3,) or None, optional
@@ -751,9 +774,6 @@ class Simulator:
             Raise on the first diverging run (default). With False no run raises: each
             result's ``info["diverged"]`` holds the message, or None (e.g. for a tuner,
             to which a diverging candidate is infeasible, not an error).
-
-        Every argument is per run; a sequence of length 1 is used for every run, so
-        (gain set x realisation) batches are the outer product laid out by the caller.
 
         Returns
         -------
@@ -947,13 +967,16 @@ class Simulator:
         Parameters
         ----------
         reference : Reference | _TrajectoryLike
+            The desired motion, sampled at dt.
         gains : Gains
             The gains of the laws (10)-(14).
         spec : ControllerSpec, optional
+            Law and switching function (default NPD-SMC with sign).
 
         Returns
         -------
         ndarray
+            Shape (N, 3): the true joint angles [rad] at the samples.
         """
         ref = reference if isinstance(reference, Reference) else Reference.from_trajectory(reference)
         R = self._inputs(ref, None)
@@ -1032,16 +1055,22 @@ def substep_study(
     plant : PlantSpec
         The simulated plant (a preset or a realisation).
     reference : Reference | _TrajectoryLike
+        The desired motion, sampled at dt.
     gains : Gains
         The gains of the laws (10)-(14).
     specs : Sequence[ControllerSpec]
+        The controllers compared (one RMSE each, keyed by law).
     substeps : Sequence[int], optional
+        RK4 sub-steps per control period, increasing (default 1, 2, 4, 8).
     dt : float, optional
+        Control period [s].
     jit : bool, optional
+        Compile the step (default: when a C compiler is present).
 
     Returns
     -------
     list[dict[str, Any]]
+        One row per n: substeps, rmse (law to RMSE [m]) and max_rel_change against n/2 (None first).
     """
     rows: list[dict[str, Any]] = []
     previous: list[float] | None = None

@@ -159,6 +159,7 @@ class Table:
         Returns
         -------
         list[list[str]]
+            One list per row, one string per column.
         """
         return [[format_value(v, c.fmt) for v, c in zip(row, self.columns)] for row in self.rows]
 
@@ -168,6 +169,7 @@ class Table:
         Returns
         -------
         list[list[bool]]
+            One list per row, one flag per column.
         """
         return [[_is_number(v) or (isinstance(v, Cell) and v.numeric) for v in row] for row in self.rows]
 
@@ -177,10 +179,12 @@ class Table:
         Parameters
         ----------
         name : str
+            A column's name.
 
         Returns
         -------
         list[Any]
+            One value per row.
         """
         k = [c.name for c in self.columns].index(name)
         return [r[k] for r in self.rows]
@@ -191,6 +195,7 @@ class Table:
         Returns
         -------
         list[dict[str, Any]]
+            One dict per row.
         """
         return [{c.name: (v.text if isinstance(v, Cell) else v) for c, v in zip(self.columns, r)} for r in self.rows]
 
@@ -200,6 +205,7 @@ class Table:
         Returns
         -------
         str
+            The lines joined by newlines.
         """
         cells = self.cells()
         nums = self.numeric()
@@ -226,6 +232,7 @@ class Table:
         Returns
         -------
         str
+            An HTML fragment.
         """
         out = []
         if self.title:
@@ -303,10 +310,12 @@ class Section:
         Parameters
         ----------
         *blocks : Block | Iterable[Block]
+            Paragraphs, tables, figures, headings (or iterables of them), in order.
 
         Returns
         -------
         Section
+            ``self``, for chaining.
         """
         for b in blocks:
             if isinstance(b, (Heading, Paragraph, Bullets, Table, Figure)):
@@ -321,6 +330,7 @@ class Section:
         Returns
         -------
         list[Table]
+            In order.
         """
         return [b for b in self.blocks if isinstance(b, Table)]
 
@@ -330,6 +340,7 @@ class Section:
         Returns
         -------
         list[Figure]
+            In order.
         """
         return [b for b in self.blocks if isinstance(b, Figure)]
 
@@ -339,6 +350,7 @@ class Section:
         Returns
         -------
         str
+            Heading, paragraphs and tables as text, several lines.
         """
         out = [self.heading, "=" * len(self.heading)]
         for b in self.blocks:

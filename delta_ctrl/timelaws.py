@@ -128,6 +128,7 @@ class PathTiming:
         Parameters
         ----------
         t : array_like
+            Times [s] from the start of the motion.
 
         Returns
         -------
@@ -175,10 +176,12 @@ class ParabolicProfile:
         Parameters
         ----------
         t : array_like
+            Times [s] from the profile's start.
 
         Returns
         -------
         tuple[ndarray, ndarray, ndarray]
+            s [m], sd [m/s], sdd [m/s^2], each the shape of ``t``.
         """
         a, ta, v = self.a_max, self.t_acc, self.v_peak
         T = self.duration
@@ -204,12 +207,16 @@ def parabolic_profile(length: float, v_max: float, a_max: float) -> ParabolicPro
     Parameters
     ----------
     length : float
+        Arc length [m], >= 0.
     v_max : float
+        Speed limit [m/s], > 0.
     a_max : float
+        Tangential acceleration limit [m/s^2], > 0.
 
     Returns
     -------
     ParabolicProfile
+        Trapezoidal-speed (or triangular, when v_max is not reached) profile, rest to rest.
 
     Raises
     ------
@@ -256,12 +263,16 @@ def paper_timing(path: CompositePath, v_max: float, a_max: float) -> ParabolicTi
     Parameters
     ----------
     path : CompositePath
+        The plate's path.
     v_max : float
+        Speed limit [m/s].
     a_max : float
+        Tangential acceleration limit [m/s^2].
 
     Returns
     -------
     ParabolicTiming
+        The segments' profiles one after the other.
     """
     return ParabolicTiming(path, [parabolic_profile(seg.length, v_max, a_max) for seg in path.segments])
 
@@ -324,10 +335,12 @@ class JerkTiming(PathTiming):
         Parameters
         ----------
         factor : float
+            The time scaling, >= 1.
 
         Returns
         -------
         JerkTiming
+            The slower law, ``factor`` times longer.
         """
         return JerkTiming(self.sections, self.info, self.time_scale * factor)
 
@@ -536,10 +549,13 @@ def path_constraints(path: CompositePath, model: Any, limits: Limits, accel_limi
     Parameters
     ----------
     path : CompositePath
+        The plate's path.
     model : DeltaModel
         Supplies ik, J, Jdot and the inverse dynamics (evaluated in one batch).
     limits : Limits
+        Speed, acceleration, joint speed and torque limits.
     accel_limit : {"norm", "tangential", "axis"}
+        How a_max bounds the plate's acceleration.
     s : array_like, optional
         The grid (increasing, from 0 to the length, containing every junction);
         ``path.grid(n)`` when omitted.
@@ -552,6 +568,7 @@ def path_constraints(path: CompositePath, model: Any, limits: Limits, accel_limi
     Returns
     -------
     PathConstraints
+        The rows A u + B x <= C per interval and the bounds on x = sd^2, with typed rows.
     """
     kind = _check_kind(accel_limit)
     if scheme not in ("interpolation", "collocation"):
@@ -625,9 +642,11 @@ def time_optimal(path: CompositePath, model: Any, limits: Limits, accel_limit: s
     Parameters
     ----------
     path : CompositePath
+        The plate's path.
     model : DeltaModel
         The robot's model.
     limits : Limits
+        Speed, acceleration, joint speed and torque limits.
     accel_limit : {"norm", "tangential", "axis"}
         Kind of the acceleration limit; ``norm`` (the default) bounds the full
         Cartesian acceleration, centripetal part included.
@@ -636,6 +655,7 @@ def time_optimal(path: CompositePath, model: Any, limits: Limits, accel_limit: s
     s : array_like, optional
         The grid; see :func:`path_constraints`.
     scheme : {"interpolation", "collocation"}
+        How interval i's limits are imposed (toppra's two discretisations).
     constraints : PathConstraints, optional
         Pre-assembled constraints (then path, model, limits and grid are not used).
 
@@ -737,6 +757,7 @@ def time_optimal_jerk(path: CompositePath, model: Any, limits: Limits, accel_lim
     Returns
     -------
     JerkTiming
+        Piecewise constant jerk, meeting every limit of ``limits`` and the jerk bound.
 
     Raises
     ------

@@ -103,6 +103,7 @@ def case_file(case: int) -> Path:
     Returns
     -------
     Path
+        configs/case<case>.toml inside the package.
     """
     if isinstance(case, bool) or case not in (1, 2):
         raise ConfigError(f"case must be 1 or 2, got {case!r}")
@@ -115,10 +116,12 @@ def load_case(path: str | Path) -> CaseSpec:
     Parameters
     ----------
     path : str | Path
+        The case file (TOML).
 
     Returns
     -------
     CaseSpec
+        The validated case: its limits and the paper's time law.
     """
     return load_dataclass(CaseSpec, path, table="case")
 
@@ -129,11 +132,14 @@ def case_limits(spec: CaseSpec, torque_limit: float) -> Limits:
     Parameters
     ----------
     spec : CaseSpec
+        The case.
     torque_limit : float
+        The robot's joint torque limit [N m].
 
     Returns
     -------
     Limits
+        Speed, acceleration, joint speed, jerk and torque limits in SI units.
     """
     return Limits(spec.v_max, spec.a_max, spec.joint_speed_limit, torque_limit, spec.jerk_limit)
 
@@ -171,6 +177,7 @@ class TrajectorySummary:
         Returns
         -------
         dict[str, Any]
+            The CLI's keys (duration, peak_joint_speed, ...) and peaks.
         """
         return {**{f.name: getattr(self, f.name) for f in fields(self) if f.name != "peaks"},
                 "peaks": dict(self.peaks)}
@@ -235,6 +242,7 @@ class Trajectory:
         Returns
         -------
         dict[str, float]
+            :data:`PEAK_UNITS` name to peak, in SI units (m/s, m/s^2, rad/s, N m, m/s^3).
         """
         return {
             "speed": float(np.max(np.linalg.norm(self.xdot, axis=1))),
@@ -253,10 +261,12 @@ class Trajectory:
         Parameters
         ----------
         name : str
+            A key of :meth:`peaks`.
 
         Returns
         -------
         float
+            The limit in the peak's unit (inf where none is set).
         """
         L = self.limits
         return {"speed": L.v_max, "accel_tangential": L.a_max, "accel_norm": L.a_max, "accel_axis": L.a_max,
@@ -268,6 +278,7 @@ class Trajectory:
         Returns
         -------
         dict[str, dict[str, Any]]
+            Peak name to peak, limit, unit, ratio (peak / limit) and applies.
         """
         out = {}
         for name, peak in self.peaks().items():
@@ -293,6 +304,7 @@ class Trajectory:
         Returns
         -------
         TrajectorySummary
+            Law, case, duration, peaks, samples and V_m's source facts.
         """
         return TrajectorySummary(
             case=case, law=self.law, duration=float(self.duration), dt=float(self.dt), samples=int(self.t.size),
@@ -309,6 +321,7 @@ class Trajectory:
         Returns
         -------
         Table
+            One row per peak: value, limit, unit, per cent of the limit.
         """
         return peaks_table([self])
 
@@ -318,6 +331,7 @@ class Trajectory:
         Returns
         -------
         str
+            Several lines for a terminal.
         """
         head = (f"{self.case}, law '{self.law}', acceleration limit '{self.accel_limit}', {self.path_name}\n"
                 f"duration {self.duration:.6f} s ({self.t.size} samples at {self.dt * 1e3:g} ms)\n")
@@ -337,6 +351,7 @@ class Trajectory:
         Returns
         -------
         Any
+            The matplotlib figure.
         """
         from .plotting import plot_trajectories  # noqa: PLC0415
 
@@ -348,6 +363,7 @@ class Trajectory:
         Returns
         -------
         dict[str, ndarray]
+            Column name (t, x_x, ..., xdot_x, ..., tau_ff1, ...) to its (N,) samples in SI units.
         """
         cols: dict[str, NDArray[np.float64]] = {"t": self.t, "s": self.s, "sd": self.sd, "sdd": self.sdd,
                                                 "sddd": self.sddd}
@@ -363,10 +379,12 @@ class Trajectory:
         Parameters
         ----------
         path : str | Path
+            The file to write (replaced atomically if it exists).
 
         Returns
         -------
         Path
+            path as a :class:`~pathlib.Path`.
         """
         cols = self.columns()
         data = np.column_stack(list(cols.values()))
@@ -380,10 +398,12 @@ class Trajectory:
         Parameters
         ----------
         path : str | Path
+            The file to write (replaced atomically if it exists).
 
         Returns
         -------
         Path
+            path as a :class:`~pathlib.Path`.
         """
         arrays = {k: getattr(self, k) for k in ("t", "x", "xdot", "xddot", "q", "qd", "qdd", "tau_ff", "s", "sd", "sdd", "sddd")}
         meta = {"dt": self.dt, "law": self.law, "accel_limit": self.accel_limit, "duration": self.duration,
@@ -405,6 +425,7 @@ def peaks_table(trajectories: list[Trajectory]) -> Table:
     Returns
     -------
     Table
+        One row per trajectory.
     """
     reports = [tr.report() for tr in trajectories]
     cols = (Column("quantity"), Column("unit"), Column("limit"),
@@ -442,6 +463,7 @@ def build_trajectory(path: CompositePath, timing: PathTiming, model: DeltaModel,
     Parameters
     ----------
     path : CompositePath
+        The plate's geometric path.
     timing : PathTiming
         The time law s(t).
     model : DeltaModel
@@ -460,6 +482,7 @@ def build_trajectory(path: CompositePath, timing: PathTiming, model: DeltaModel,
     Returns
     -------
     Trajectory
+        Samples at t = 0, dt, ... until the plate is at rest.
 
     Raises
     ------
@@ -503,7 +526,9 @@ def make_trajectory(path: CompositePath, limits: Limits, law: str = "optimal", a
     Parameters
     ----------
     path : CompositePath
+        The plate's geometric path.
     limits : Limits
+        The limits the law must meet.
     law : {"paper", "optimal", "optimal-jerk"}
         ``paper``: the parabolic profile per segment with (v_max, a_max), whatever the
         other limits (its report says which it breaks); the others time-optimal.
@@ -521,6 +546,7 @@ def make_trajectory(path: CompositePath, limits: Limits, law: str = "optimal", a
     Returns
     -------
     Trajectory
+        The sampled trajectory (it meets every limit the law imposes).
 
     Raises
     ------
@@ -564,8 +590,11 @@ def case_trajectory(case: int, law: str = "paper", accel_limit: str = "norm", *,
     Parameters
     ----------
     case : {1, 2}
+        The paper's case (its limits).
     law : {"paper", "optimal", "optimal-jerk"}
+        The time law: the paper's parabolic profile, time-optimal, or time-optimal with jerk limit.
     accel_limit : {"norm", "tangential", "axis"}
+        How the acceleration limit a_max is read.
     model : DeltaModel, optional
         The paper's robot when omitted; its ``torque_limit`` is the torque limit.
     dt : float
@@ -576,6 +605,7 @@ def case_trajectory(case: int, law: str = "paper", accel_limit: str = "norm", *,
     Returns
     -------
     Trajectory
+        The sampled trajectory.
     """
     spec = load_case(case_file(case))
     mdl = model if model is not None else DeltaModel()

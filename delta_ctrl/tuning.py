@@ -117,10 +117,12 @@ def decision_variables(spec: ControllerSpec) -> tuple[str, ...]:
     Parameters
     ----------
     spec : ControllerSpec
+        The law and its switching function.
 
     Returns
     -------
     tuple of str
+        Names of :class:`~delta_ctrl.gains.Gains` fields (and ``"phi"``).
     """
     if spec.law == "npd":
         names: tuple[str, ...] = _NPD
@@ -142,7 +144,9 @@ def search_hold(gains: Gains, spec: ControllerSpec) -> float:
     Parameters
     ----------
     gains : Gains
+        The candidate's gains (its lambda sets the hold).
     spec : ControllerSpec
+        The law (NPD's hold does not depend on lambda).
 
     Returns
     -------
@@ -163,6 +167,7 @@ def search_box(
     Parameters
     ----------
     spec : ControllerSpec
+        The law and its switching function.
     fixed : mapping
         Gains held at a value.
     bounds : mapping, optional
@@ -236,6 +241,7 @@ def plant_realisations(base: PlantSpec, mismatch: Mismatch, n: int, seed: int = 
     Returns
     -------
     list of PlantSpec
+        ``n`` plants sharing ``base``'s structure (no recompilation).
 
     Raises
     ------
@@ -300,6 +306,7 @@ class Evaluation:
         Returns
         -------
         dict
+            The gains, phi, ensemble means, peak command, feasibility and its reason.
         """
         return {"gains": self.gains.as_dict(), "boundary_layer": self.boundary_layer, **self.summary,
                 "peak_command": self.peak_command, "saturated_fraction": self.saturated_fraction,
@@ -425,6 +432,7 @@ class TuningProblem:
         Parameters
         ----------
         gains : Gains
+            The gains to place in the box.
         phi : float, optional
             Boundary layer (default the spec's).
 
@@ -473,6 +481,7 @@ class TuningProblem:
         Parameters
         ----------
         gains : Gains
+            The candidate.
 
         Returns
         -------
@@ -496,6 +505,7 @@ class TuningProblem:
         Parameters
         ----------
         gains : Gains, optional
+            The gains whose non-synthesised fields are kept.
         """
         from .certificate import DEFAULT_SYNTHESIS_MARGIN, synthesize
 
@@ -606,6 +616,7 @@ class TuningProblem:
         Parameters
         ----------
         gains : Gains
+            The candidate.
         phi : float, optional
             Boundary layer of sat/tanh (default the problem's).
         keep_runs : bool, optional
@@ -614,6 +625,7 @@ class TuningProblem:
         Returns
         -------
         Evaluation
+            Ensemble means of the verification ensemble, feasibility, and the runs if ``keep_runs``.
         """
         from .compare import protocol_runs
 
@@ -649,6 +661,7 @@ class TuningResult:
         Returns
         -------
         (ndarray, ndarray)
+            Evaluation counts and the best objective [m] after each, same length.
         """
         obj = np.array([e.objective if e.feasible else np.nan for e in self.history])
         best = np.fmin.accumulate(np.where(np.isnan(obj), np.inf, obj))
@@ -674,6 +687,7 @@ class TuningResult:
         Returns
         -------
         dict
+            Problem settings, the best gains, the verified rows, the search history.
         """
         p = self.problem
         it, best = self.convergence()
@@ -703,6 +717,7 @@ class TuningResult:
         Parameters
         ----------
         title : str, optional
+            Table title (default names the case, law and plant).
         """
         from .tables import Cell, Column, Table
 
@@ -741,6 +756,7 @@ class TuningResult:
         Returns
         -------
         matplotlib.figure.Figure
+            The figure.
         """
         from .plotting import plot_tuning_convergence
 
@@ -757,6 +773,7 @@ class TuningResult:
         Returns
         -------
         matplotlib.figure.Figure
+            The figure.
         """
         from .plotting import plot_tuning_front
 
@@ -807,6 +824,7 @@ def tune(
     Parameters
     ----------
     problem : TuningProblem
+        What to tune, on which plant and ensemble (:func:`case_problem`).
     budget : int
         Candidate evaluations of the search (each over the search ensemble), >= 1.
     seed : int, optional
@@ -917,6 +935,7 @@ def table_rows(problem: TuningProblem, tuned: Mapping[str, tuple[Gains, float] |
     Parameters
     ----------
     problem : TuningProblem
+        The problem whose verification protocol runs.
     tuned : mapping
         Label (e.g. ``"tuned"``, ``"tuned-certified"``) to (gains, phi), or None to leave out.
     keep_runs : bool, optional
@@ -951,10 +970,15 @@ def case_problem(
     Parameters
     ----------
     case : {1, 2}
+        The paper's case.
     spec : ControllerSpec
+        The law to tune.
     plant : PlantSpec
+        The simulated plant of the search and the verification.
     model : DeltaModel, optional
+        The nominal model (default the paper's robot).
     time_law : {"paper", "optimal"}
+        The case's time law.
     certified : bool
         (15)-(17) as constraints.
     mismatch : Mismatch, optional
@@ -973,6 +997,7 @@ def case_problem(
     Returns
     -------
     TuningProblem
+        Ready for :func:`tune`.
     """
     from .certificate import DEFAULT_CERTIFY_SAMPLES
     from .trajectory import case_trajectory
@@ -1003,6 +1028,7 @@ def gains_toml(gains: Gains, *, header: Sequence[str] = ()) -> str:
     Parameters
     ----------
     gains : Gains
+        The gains to write.
     header : sequence of str
         Comment lines (without ``#``).
 

@@ -118,6 +118,7 @@ class CylinderRegion:
         Returns
         -------
         ndarray
+            Shape (N, 3): plate positions [m] in the cylinder.
         """
         r = self.radius * np.sqrt(u[:, 0])
         th = 2.0 * math.pi * u[:, 1]
@@ -130,6 +131,7 @@ class CylinderRegion:
         Returns
         -------
         tuple[list[float], list[float]]
+            Lower and upper bounds of x, y, z [m] (the cylinder's bounding box).
         """
         R = self.radius
         return [-R, -R, self.z_min], [R, R, self.z_max]
@@ -140,10 +142,12 @@ class CylinderRegion:
         Parameters
         ----------
         p : casadi.SX
+            The plate position [m], a 3-vector symbol.
 
         Returns
         -------
         tuple[list[casadi.SX], list[float], list[float]]
+            The expressions g and their lower and upper bounds [m^2].
         """
         return [p[0] ** 2 + p[1] ** 2], [0.0], [self.radius**2]
 
@@ -153,10 +157,12 @@ class CylinderRegion:
         Parameters
         ----------
         p : ndarray
+            A plate position [m], shape (3,).
 
         Returns
         -------
         ndarray
+            Shape (3,): radius clipped to R, z clipped to [z_min, z_max].
         """
         out = np.array(p, dtype=float)
         rho = math.hypot(out[0], out[1])
@@ -171,6 +177,7 @@ class CylinderRegion:
         Returns
         -------
         str
+            E.g. "cylinder r <= 0.15 m, z in [-0.47, -0.33] m".
         """
         return f"cylinder r <= {self.radius:g} m, z in [{self.z_min:g}, {self.z_max:g}] m"
 
@@ -221,6 +228,7 @@ class BoxRegion:
         Returns
         -------
         ndarray
+            Shape (N, 3): points of the box, in its unit ([m], or [rad] for joint boxes).
         """
         return self.lower + (self.upper - self.lower) * u[:, :3]
 
@@ -230,6 +238,7 @@ class BoxRegion:
         Returns
         -------
         tuple[list[float], list[float]]
+            The box's lower and upper corners.
         """
         return list(self.lower), list(self.upper)
 
@@ -239,10 +248,12 @@ class BoxRegion:
         Parameters
         ----------
         p : casadi.SX
+            The point, a 3-vector symbol.
 
         Returns
         -------
         tuple[list[casadi.SX], list[float], list[float]]
+            Empty lists: the box bounds are all.
         """
         return [], [], []
 
@@ -252,10 +263,12 @@ class BoxRegion:
         Parameters
         ----------
         p : ndarray
+            A point, shape (3,).
 
         Returns
         -------
         ndarray
+            Shape (3,): p clipped to the box.
         """
         return np.clip(np.asarray(p, dtype=float), self.lower, self.upper)
 
@@ -265,6 +278,7 @@ class BoxRegion:
         Returns
         -------
         str
+            E.g. ``"box x in [-0.1, 0.1], y in [...], z in [...] m"``.
         """
         return (f"box x in [{self.x_min:g}, {self.x_max:g}], y in [{self.y_min:g}, {self.y_max:g}], "
                 f"z in [{self.z_min:g}, {self.z_max:g}] m")
@@ -304,6 +318,7 @@ class JointBoxRegion(BoxRegion):
         Returns
         -------
         str
+            The lower and upper joint angles [rad].
         """
         return ("joint box q in [" + ", ".join(f"{v:g}" for v in self.q_min) + "] .. ["
                 + ", ".join(f"{v:g}" for v in self.q_max) + "] rad")
@@ -364,6 +379,7 @@ class Workspace(Record):
         Returns
         -------
         Workspace
+            The cylinder of docs/conventions.md, V_m from the trajectory with the default safety factor.
         """
         return cls()
 
@@ -379,10 +395,12 @@ class Workspace(Record):
         Parameters
         ----------
         u : array_like
+            Rows in [0, 1), shape (N, >= 3).
 
         Returns
         -------
         ndarray
+            Shape (N, 3): plate positions [m] or joint angles [rad], by the region.
         """
         ua = np.atleast_2d(np.asarray(u, dtype=float))
         return self.region.from_unit(ua[:, :3])
@@ -393,6 +411,7 @@ class Workspace(Record):
         Parameters
         ----------
         n : int
+            Number of points, >= 1.
         seed : int, optional
             Seed of the random (or scrambled Sobol) draws.
 
@@ -411,10 +430,12 @@ class Workspace(Record):
         model : DeltaModel
             The robot's model.
         points : array_like
+            Shape (N, 3): plate positions [m] or, for a joint-space region, joint angles [rad].
 
         Returns
         -------
         ndarray
+            Shape (N, 3) [rad].
 
         Raises
         ------
@@ -435,10 +456,12 @@ class Workspace(Record):
         model : DeltaModel
             The robot's model.
         p : casadi.SX
+            The decision variable: plate position [m] or joint angles [rad].
 
         Returns
         -------
         casadi.SX
+            The joint angles [rad] (inverse kinematics, or p itself in joint space).
         """
         return model.functions.ik(p) if self.space == "cartesian" else p
 
@@ -448,11 +471,14 @@ class Workspace(Record):
         Parameters
         ----------
         p : array_like
+            A point, 3 entries ([m], or [rad] in joint space).
         atol : float, optional
+            Tolerance in the point's unit.
 
         Returns
         -------
         bool
+            True inside the region or on its boundary.
         """
         pa = np.asarray(p, dtype=float)
         return bool(np.linalg.norm(self.region.project(pa) - pa) <= atol)
@@ -499,6 +525,7 @@ class Workspace(Record):
         Returns
         -------
         str
+            The region and how V_m is obtained.
         """
         vm = (f"V_m = {self.joint_speed_bound:g} rad/s (given)" if self.joint_speed_bound is not None
               else f"V_m = {self.speed_safety_factor:g} x peak ||qd_d|| of the trajectory")
@@ -510,6 +537,7 @@ class Workspace(Record):
         Returns
         -------
         dict[str, Any]
+            Region kind and sizes, speed bound and safety factor, as a workspace file holds them.
         """
         reg = {"kind": self.region.kind}
         if isinstance(self.region, JointBoxRegion):
@@ -527,10 +555,12 @@ def load_workspace(path: str | Path) -> Workspace:
     Parameters
     ----------
     path : str | Path
+        The workspace file (TOML).
 
     Returns
     -------
     Workspace
+        The validated workspace.
 
     Raises
     ------
@@ -571,13 +601,16 @@ def sobol(dim: int, n: int, *, seed: int = 0) -> NDArray[np.float64]:
     Parameters
     ----------
     dim : int
+        Dimension of the unit cube.
     n : int
+        Number of points, >= 1.
     seed : int, optional
         Seed of the random (or scrambled Sobol) draws.
 
     Returns
     -------
     ndarray
+        Shape (n, dim), in [0, 1).
     """
     return np.vstack(list(sobol_chunks(dim, n, n, seed=seed)))
 
@@ -588,14 +621,18 @@ def sobol_chunks(dim: int, n: int, chunk: int, *, seed: int = 0) -> Iterator[NDA
     Parameters
     ----------
     dim : int
+        Dimension of the unit cube.
     n : int
+        Total number of points, >= 1.
     chunk : int
+        Rows per chunk (the last one may be shorter).
     seed : int, optional
         Seed of the random (or scrambled Sobol) draws.
 
     Returns
     -------
     Iterator[ndarray]
+        Arrays of shape (<= chunk, dim) in [0, 1), together the same points as :func:`sobol`.
 
     Raises
     ------

@@ -3,8 +3,10 @@
 As python-control's ``test_docstrings``: for each name in a module's ``__all__`` (and each
 public method of the classes there), the docstring must have a ``Parameters`` section
 naming every argument (``x, y : ...`` counts for both) and, unless it returns None, a
-``Returns`` (or ``Yields``) section. Properties need a docstring only; dataclass fields
-are documented by the attribute docstrings beneath them.
+``Returns`` (or ``Yields``) section. Every entry of those sections (``name : type`` or a
+return type) carries a description: at least one indented line under it saying what the
+value means (unit, shape). Properties need a docstring only; dataclass fields are
+documented by the attribute docstrings beneath them.
 """
 
 from __future__ import annotations
@@ -49,6 +51,18 @@ def _documented_names(body: str) -> set[str]:
     return names
 
 
+def _undescribed(body: str) -> list[str]:
+    """The unindented entries of a section body that have no indented description line under them."""
+    lines = body.splitlines()
+    out = []
+    for i, line in enumerate(lines):
+        if line.strip() and not line.startswith((" ", "\t")):
+            nxt = next((m for m in lines[i + 1:] if m.strip()), "")
+            if not nxt.startswith((" ", "\t")):
+                out.append(line.strip())
+    return out
+
+
 def _public_callables() -> Iterator[tuple[str, Callable[..., Any]]]:
     seen: set[int] = set()
     for modname in _modules():
@@ -85,6 +99,8 @@ def problems(qualname: str, fn: Callable[..., Any]) -> list[str]:
             missing = [p for p in params if p not in _documented_names(sections["Parameters"])]
             if missing:
                 out.append(f"{qualname}: Parameters does not name {', '.join(missing)}")
+    for title in ("Parameters", "Returns", "Yields"):
+        out += [f"{qualname}: {title} entry {e!r} has no description" for e in _undescribed(sections.get(title, ""))]
     ret = sig.return_annotation
     returns_none = ret in (None, "None", inspect.Signature.empty) and ret is not inspect.Signature.empty
     if ret is inspect.Signature.empty:
@@ -111,6 +127,7 @@ def test_the_meta_test_sees_what_is_missing() -> None:
         Returns
         -------
         int
+            Their sum.
         """
         return a + b
 
@@ -129,11 +146,29 @@ def test_the_meta_test_sees_what_is_missing() -> None:
         Parameters
         ----------
         x : int
+            Ignored.
         """
+
+    def terse(a: int) -> int:
+        """Names and types only.
+
+        Parameters
+        ----------
+        a : int
+
+        Returns
+        -------
+        int
+        """
+        return a
 
     assert problems("complete", complete) == []
     assert problems("nothing", nothing) == []
-    assert problems("lacking", lacking) == ["lacking: Parameters does not name scale", "lacking: no Returns section"]
+    assert problems("lacking", lacking) == ["lacking: Parameters does not name scale",
+                                            "lacking: Parameters entry 'a : int' has no description",
+                                            "lacking: no Returns section"]
+    assert problems("terse", terse) == ["terse: Parameters entry 'a : int' has no description",
+                                        "terse: Returns entry 'int' has no description"]
 
 
 @pytest.mark.parametrize("modname", _modules())

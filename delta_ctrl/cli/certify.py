@@ -152,12 +152,16 @@ def merge_rigorous(doc: dict, rig: "RigorousBounds", verdict: "RigorousVerdict")
     Parameters
     ----------
     doc : dict
+        The JSON object of :meth:`Certificate.as_dict` (changed in place).
     rig : RigorousBounds
+        The certified enclosures of the bounds.
     verdict : RigorousVerdict
+        The verdict of (15)-(17) on the certified side.
 
     Returns
     -------
     dict
+        ``doc``.
     """
     out = dict(doc)
     bounds = {k: dict(v) for k, v in out.get("bounds", {}).items()}

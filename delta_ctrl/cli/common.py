@@ -301,6 +301,7 @@ def positive_int(text: str) -> int:
     Returns
     -------
     int
+        The value.
     """
     return _POSITIVE_INT(text)
 
@@ -332,6 +333,7 @@ def positive_float(text: str) -> float:
     Returns
     -------
     float
+        The value.
     """
     return _POSITIVE_FLOAT(text)
 
@@ -355,6 +357,7 @@ def check_out(path: Path, *, kind: str = "file", suffixes: Sequence[str] | None 
     Returns
     -------
     Path
+        ``path``, unchanged.
 
     Raises
     ------
@@ -449,10 +452,12 @@ def load_gains_option(path: Path | None) -> tuple[Gains, Path]:
     Parameters
     ----------
     path : Path, optional
+        The ``--gains`` file; None for the paper's gains.
 
     Returns
     -------
     tuple[Gains, Path]
+        The gains and the file they were read from.
     """
     src = path if path is not None else PAPER_GAINS_FILE
     return load_gains(src), src
@@ -475,10 +480,12 @@ def load_robot(path: Path | None) -> tuple[DeltaParams, Path]:
     Parameters
     ----------
     path : Path, optional
+        The ``--robot`` file; None for the paper's robot.
 
     Returns
     -------
     tuple[DeltaParams, Path]
+        The robot and the file it was read from.
     """
     src = path if path is not None else PAPER_ROBOT_FILE
     return load_params(src), src
@@ -490,10 +497,12 @@ def to_jsonable(obj: Any) -> Any:
     Parameters
     ----------
     obj : Any
+        Dicts, lists, tuples, numpy arrays and scalars, paths and plain values.
 
     Returns
     -------
     Any
+        The same structure with lists, floats, ints and strings only.
     """
     if isinstance(obj, dict):
         return {str(k): to_jsonable(v) for k, v in obj.items()}
@@ -519,6 +528,7 @@ def print_json(obj: Any) -> None:
     Parameters
     ----------
     obj : Any
+        Dicts, lists, numbers, strings, numpy arrays and scalars (:func:`to_jsonable`); NaN and inf become null.
     """
     json.dump(to_jsonable(obj), sys.stdout, indent=2)
     sys.stdout.write("\n")
@@ -530,12 +540,16 @@ def format_table(headers: Sequence[str], rows: Iterable[Sequence[Any]], *, title
     Parameters
     ----------
     headers : Sequence[str]
+        Column headings.
     rows : Iterable[Sequence[Any]]
+        Rows of cells, one per heading.
     title : str, optional
+        A line printed above the table.
 
     Returns
     -------
     str
+        The table's lines joined by newlines.
     """
     from ..tables import Column, Table  # noqa: PLC0415
 
@@ -548,7 +562,9 @@ def add_bounds_options(p: argparse.ArgumentParser, *, default_samples: int) -> N
     Parameters
     ----------
     p : argparse.ArgumentParser
+        The subcommand's parser.
     default_samples : int
+        The command's default of ``--samples``.
     """
     from ..mismatch import MISMATCH_DEFAULT_FILE  # noqa: PLC0415 - the CLI imports common for every command
     p.add_argument("--workspace", metavar="FILE", type=Path, default=None,
@@ -567,10 +583,12 @@ def load_workspace_option(args: argparse.Namespace) -> Workspace:
     Parameters
     ----------
     args : argparse.Namespace
+        The parsed options (``workspace``, ``joint_speed_bound``).
 
     Returns
     -------
     Workspace
+        The validated workspace (the default one without ``--workspace``).
     """
     from ..workspace import Workspace, load_workspace  # noqa: PLC0415
     ws = load_workspace(args.workspace) if args.workspace is not None else Workspace.default()
@@ -585,10 +603,12 @@ def load_mismatch_option(args: argparse.Namespace) -> tuple[Mismatch, Path]:
     Parameters
     ----------
     args : argparse.Namespace
+        The parsed options (``mismatch``).
 
     Returns
     -------
     tuple[Mismatch, Path]
+        The mismatch model and the file it was read from.
     """
     from ..mismatch import MISMATCH_DEFAULT_FILE, load_mismatch  # noqa: PLC0415
     src = args.mismatch if args.mismatch is not None else MISMATCH_DEFAULT_FILE

@@ -62,10 +62,12 @@ def run(args: argparse.Namespace) -> int:
     Parameters
     ----------
     args : argparse.Namespace
+        The parsed options of ``delta-ctrl compare``.
 
     Returns
     -------
     int
+        Exit status 0: the comparison ran and was printed.
     """
     if args.ensemble is not None:
         check_ensemble(args.ensemble)

@@ -28,10 +28,12 @@ def parse_points(text: str) -> tuple[str, ...]:
     Parameters
     ----------
     text : str
+        The option's value, e.g. ``"home,corners"``.
 
     Returns
     -------
     tuple[str, ...]
+        The kinds in the order given, without repeats.
     """
     kinds = tuple(k.strip() for k in text.split(",") if k.strip())
     bad = [k for k in kinds if k not in _KINDS]

@@ -39,6 +39,7 @@ def summary(model: DeltaModel) -> dict:
     Returns
     -------
     dict
+        ``parameters`` (value and unit of each robot field), ``lumped`` masses and inertia, and ``home``: x [m], q [rad and deg], M, G and M's eigenvalues at home.
     """
     p: DeltaParams = model.params
     q = model.home()

@@ -83,12 +83,16 @@ def wilson(k: int, n: int, level: float = CONFIDENCE) -> tuple[float, float, flo
     Parameters
     ----------
     k : int
+        Number of successes.
     n : int
+        Number of trials (0 gives NaN).
     level : float, optional
+        Confidence level of the interval.
 
     Returns
     -------
     tuple[float, float, float]
+        The rate and the interval's ends, in [0, 1].
     """
     if n == 0:
         return math.nan, math.nan, math.nan
@@ -172,13 +176,16 @@ class SweepAnalysis:
         Parameters
         ----------
         name : str
+            A column of the results table (e.g. "margin15", "saturation", "diverged", a parameter).
         case : int
             The paper's case, 1 or 2.
         law : str
+            The controller, "npd", "pd-smc" or "npd-smc".
 
         Returns
         -------
         ndarray
+            Shape (scenarios done,), in the column's unit (SI).
         """
         sel = (self.table["case"] == case) & (self.table["controller"] == law)
         order = np.argsort(self.table["scenario"][sel], kind="stable")
@@ -190,13 +197,16 @@ class SweepAnalysis:
         Parameters
         ----------
         name : str
+            "rmse" or "max_error".
         case : int
             The paper's case, 1 or 2.
         law : str
+            The controller, "npd", "pd-smc" or "npd-smc".
 
         Returns
         -------
         ndarray
+            Shape (scenarios done,) [m].
         """
         v = self.column(name, case, law).astype(float)
         return np.where(self.column("diverged", case, law), np.inf, v)
@@ -210,10 +220,12 @@ class SweepAnalysis:
         case : int
             The paper's case, 1 or 2.
         law : str
+            The controller, "npd", "pd-smc" or "npd-smc".
 
         Returns
         -------
         dict[str, Any]
+            runs, failed, failure_rate and saturation_rate (each {"value", "ci"}), saturated_samples_mean, and per metric (rmse, max_error) the quantiles q05, q50, q95 [m] with intervals.
         """
         div = self.column("diverged", case, law)
         sat = self.column("saturation", case, law)
@@ -239,11 +251,14 @@ class SweepAnalysis:
         case : int
             The paper's case, 1 or 2.
         other : str
+            The controller compared with law.
         law : str, optional
+            The controller whose RMSE comes first in the difference (default NPD-SMC).
 
         Returns
         -------
         dict[str, Any]
+            mean and median [m] with intervals, q05/q95 [m], relative_mean_percent, better_share and the number of pairs (runs that did not diverge).
         """
         a, b = self.errors("rmse", case, law), self.errors("rmse", case, other)
         ok = np.isfinite(a) & np.isfinite(b)
@@ -274,6 +289,7 @@ class SweepAnalysis:
         Returns
         -------
         dict[str, Any]
+            paper (the order, best first), share with its interval, holds_in_most and npd_smc_best_share.
         """
         laws = [law for law in self.spec.controllers]
         paper = sorted(laws, key=lambda law: PAPER_TABLES[case][law][3])
@@ -293,11 +309,14 @@ class SweepAnalysis:
         case : int
             The paper's case, 1 or 2.
         law : str
+            The controller, "npd", "pd-smc" or "npd-smc".
         of : str, optional
+            "rmse", "max_error" or another column of the table.
 
         Returns
         -------
         dict[str, float]
+            Parameter name to correlation in [-1, 1] (NaN for a constant column).
         """
         y = self.errors(of, case, law) if of in ("rmse", "max_error") else self.column(of, case, law)
         return {p: _spearman(self.column(p, case, law).astype(float), y) for p in self.parameters}
@@ -313,6 +332,7 @@ class SweepAnalysis:
         Returns
         -------
         dict[str, Any]
+            min, max, median of the margin [N m], certified_share with its interval, spearman_rmse per controller and the bounds used.
         """
         law0 = self.spec.controllers[0]
         m = self.column("margin15", case, law0)
@@ -328,6 +348,7 @@ class SweepAnalysis:
         Returns
         -------
         dict[str, Any]
+            The spec's identity, scenarios done, and per case the controller statistics, paired differences, ranking, sensitivity and margin.
         """
         others = [o for o in ("npd", "pd-smc") if o in self.spec.controllers and "npd-smc" in self.spec.controllers]
         return {
@@ -359,6 +380,7 @@ class SweepAnalysis:
         Returns
         -------
         Any
+            One row per controller.
         """
         from ..tables import Column, Table
 
@@ -384,6 +406,7 @@ class SweepAnalysis:
         Returns
         -------
         Any
+            One row per difference npd-smc - <other>.
         """
         from ..tables import Column, Table
 
@@ -406,6 +429,7 @@ class SweepAnalysis:
         Returns
         -------
         str
+            One sentence, with the share [%] and its 95 % interval.
         """
         r = self.ranking(case)
         verdict = {True: "holds", False: "does not hold", None: "is not resolved"}[r["holds_in_most"]]
@@ -425,6 +449,7 @@ class SweepAnalysis:
         Returns
         -------
         str
+            One sentence, margins [N m] and correlations.
         """
         mg = self.margin(case)
         return (f"Margin of (15): {mg['min']:+.3f} to {mg['max']:+.3f} N m (certified in "
@@ -439,10 +464,12 @@ class SweepAnalysis:
         case : int
             The paper's case, 1 or 2.
         top : int, optional
+            How many parameters to name.
 
         Returns
         -------
         str
+            One sentence per controller, the parameters with their correlations.
         """
         sens = {law: self.sensitivity(case, law) for law in self.spec.controllers}
         names = sorted(self.parameters, key=lambda p: -max(abs(np.nan_to_num(sens[law][p])) for law in sens))[:top]
@@ -455,6 +482,7 @@ class SweepAnalysis:
         Returns
         -------
         str
+            The tables and sentences of each case, several lines.
         """
         lines = [f"sweep: {self.scenarios_done}/{self.n} scenarios, seed {self.spec.seed}, plant "
                  f"'{self.spec.plant.name}', hold {self.spec.lead_in:g} s, switch '{self.spec.switch}'; "
@@ -475,6 +503,7 @@ class SweepAnalysis:
         Returns
         -------
         dict[str, dict[str, Any]]
+            :meth:`paired` against each other controller of the spec.
         """
         if "npd-smc" not in self.spec.controllers:
             return {}
@@ -493,6 +522,7 @@ class SweepAnalysis:
         Returns
         -------
         Any
+            The matplotlib figure.
         """
         from .plots import plot_distributions
 
@@ -509,6 +539,7 @@ class SweepAnalysis:
         Returns
         -------
         Any
+            The matplotlib figure.
         """
         from .plots import plot_paired
 
@@ -525,6 +556,7 @@ class SweepAnalysis:
         Returns
         -------
         Any
+            The matplotlib figure.
         """
         from .plots import plot_sensitivity
 
@@ -541,6 +573,7 @@ class SweepAnalysis:
         Returns
         -------
         Any
+            The matplotlib figure.
         """
         from .plots import plot_margin
 
@@ -554,15 +587,18 @@ def analyse(spec: SweepSpec, n: int, table: dict[str, NDArray[Any]],
     Parameters
     ----------
     spec : SweepSpec
+        The sweep's scenario specification.
     n : int
         Scenarios asked for (the table may hold fewer, e.g. an unfinished sweep).
     table : dict of ndarray
+        The results table: column name to values, one row per (scenario, case, controller).
     bounds : dict, optional
         The certificate's bounds per case, reported beside the margins.
 
     Returns
     -------
     SweepAnalysis
+        The statistics of the first n scenarios.
     """
     return SweepAnalysis(spec=spec, n=int(n), table=table, bounds=dict(bounds or {}))
 
@@ -583,6 +619,7 @@ def report_section(study: Any) -> list[Any]:
     Returns
     -------
     list of Block
+        Heading, paragraphs, tables and figures of the section.
     """
     from ..tables import Figure, Heading, Paragraph
     from .runner import run_sweep

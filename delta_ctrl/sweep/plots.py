@@ -38,11 +38,14 @@ def plot_distributions(a: "SweepAnalysis", metric: str = "rmse") -> Any:
     Parameters
     ----------
     a : SweepAnalysis
+        The analysed sweep.
     metric : {"rmse", "max_error"}
+        The error shown.
 
     Returns
     -------
     matplotlib.figure.Figure
+        One panel per case.
     """
     fig, axes = _figure(len(a.spec.cases))
     for ax, case in zip(axes, a.spec.cases):
@@ -66,10 +69,12 @@ def plot_paired(a: "SweepAnalysis") -> Any:
     Parameters
     ----------
     a : SweepAnalysis
+        The analysed sweep.
 
     Returns
     -------
     Any
+        The matplotlib figure, one panel per case.
     """
     others = [o for o in ("npd", "pd-smc") if o in a.spec.controllers]
     fig, axes = _figure(len(a.spec.cases))
@@ -97,10 +102,12 @@ def plot_sensitivity(a: "SweepAnalysis") -> Any:
     Parameters
     ----------
     a : SweepAnalysis
+        The analysed sweep.
 
     Returns
     -------
     Any
+        The matplotlib figure, one panel per case, bars per parameter.
     """
     params = a.parameters
     fig, axes = _figure(len(a.spec.cases), width=5.2, height=0.9 + 0.28 * max(1, len(params)))
@@ -125,10 +132,12 @@ def plot_margin(a: "SweepAnalysis") -> Any:
     Parameters
     ----------
     a : SweepAnalysis
+        The analysed sweep.
 
     Returns
     -------
     Any
+        The matplotlib figure, one panel per case, a point per scenario.
     """
     fig, axes = _figure(len(a.spec.cases))
     for ax, case in zip(axes, a.spec.cases):

@@ -133,6 +133,7 @@ def evaluate_chunk(task: ChunkTask) -> dict[str, NDArray[Any]]:
     Parameters
     ----------
     task : ChunkTask
+        The chunk: spec, robot, scenario range, bounds and seed.
 
     Returns
     -------
@@ -217,8 +218,11 @@ def certificate_bounds(spec: SweepSpec, robot: DeltaParams, samples: int = CERTI
     Parameters
     ----------
     spec : SweepSpec
+        The sweep (its cases, plant and mismatch).
     robot : DeltaParams
+        The nominal robot.
     samples : int, optional
+        Sobol samples per bound.
 
     Returns
     -------

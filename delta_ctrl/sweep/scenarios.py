@@ -112,10 +112,12 @@ def sweep_file(name: str) -> Path:
     Parameters
     ----------
     name : str
+        The file's name part, e.g. ``"default"``.
 
     Returns
     -------
     Path
+        The file inside the package.
     """
     return Path(str(resources.files("delta_ctrl") / "configs" / f"sweep_{name}.toml"))
 
@@ -165,6 +167,7 @@ class Distribution:
         Returns
         -------
         dict[str, Any]
+            The kind and its parameters (``low``/``high``, ``mean``/``std``, ``values``, ...).
         """
         keys = {"uniform": ("low", "high"), "normal": ("mean", "std"), "fixed": ("value",)}[self.kind]
         return {"distribution": self.kind, **dict(zip(keys, (self.a, self.b)))}
@@ -215,6 +218,7 @@ class SweepSpec(Record):
         Returns
         -------
         str
+            16 hexadecimal digits: the start of the SHA-256 of :meth:`as_dict` as sorted JSON.
         """
         return hashlib.sha256(json.dumps(self.as_dict(), sort_keys=True).encode()).hexdigest()[:16]
 
@@ -224,6 +228,7 @@ class SweepSpec(Record):
         Returns
         -------
         dict[str, Any]
+            Settings and every parameter's distribution.
         """
         return {
             "seed": self.seed, "controllers": list(self.controllers), "cases": list(self.cases),
@@ -239,6 +244,7 @@ class SweepSpec(Record):
         Returns
         -------
         tuple[str, ...]
+            Column names, in a fixed order.
         """
         return (("scenario",) + tuple(p for p in PARAMETERS if p != "gain_error") + tuple(f"gain_error_{g}" for g in GAIN_NAMES)
                 + ("encoder_offset_1", "encoder_offset_2", "encoder_offset_3"))
@@ -282,10 +288,12 @@ class SweepSpec(Record):
         Parameters
         ----------
         row : Mapping[str, Any]
+            Column name to the scenario's value.
 
         Returns
         -------
         PlantSpec
+            The spec's plant with the scenario's parameters applied.
         """
         changes = {k: float(row[k]) for k in PARAMETERS if k != "gain_error"}
         return dataclasses.replace(self.plant, **changes)
@@ -296,10 +304,12 @@ class SweepSpec(Record):
         Parameters
         ----------
         row : Mapping[str, Any]
+            Column name to the scenario's value.
 
         Returns
         -------
         Gains
+            The perturbed gains (validated).
 
         Raises
         ------
@@ -398,6 +408,7 @@ def load_scenarios(path: str | Path) -> SweepSpec:
     Returns
     -------
     SweepSpec
+        The validated specification.
 
     Raises
     ------

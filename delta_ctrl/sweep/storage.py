@@ -108,6 +108,7 @@ class SweepStore:
         Returns
         -------
         list[int]
+            Chunk indices, increasing.
         """
         if not self.chunks.is_dir():
             return []
@@ -119,6 +120,7 @@ class SweepStore:
         Returns
         -------
         dict[str, Any]
+            The spec's identity and settings the directory was created for.
         """
         return json.loads((self.root / MANIFEST).read_text())
 
@@ -129,10 +131,12 @@ class SweepStore:
         Parameters
         ----------
         k : int
+            The chunk index, from 0.
 
         Returns
         -------
         Path
+            Inside the results directory.
         """
         return self.chunks / f"chunk_{k:06d}.npz"
 
@@ -142,11 +146,14 @@ class SweepStore:
         Parameters
         ----------
         k : int
+            The chunk index, from 0.
         columns : dict[str, ndarray]
+            Column name to values, one row per (scenario, case, controller).
 
         Returns
         -------
         Path
+            The chunk's file.
         """
         return atomic_write(self.path(k), lambda fh: np.savez(fh, **columns), binary=True)
 
@@ -156,10 +163,12 @@ class SweepStore:
         Parameters
         ----------
         k : int
+            The chunk index, from 0.
 
         Returns
         -------
         dict[str, ndarray]
+            Column name to values.
         """
         with np.load(self.path(k), allow_pickle=False) as z:
             return {name: z[name] for name in z.files}
@@ -170,6 +179,7 @@ class SweepStore:
         Returns
         -------
         dict[str, ndarray]
+            Column name to values; an empty dict when no chunk is done.
 
         Raises
         ------

@@ -77,6 +77,29 @@ def quantile_ci(x: NDArray[np.float64], p: float, level: float = CONFIDENCE) -> 
     return value, low, high
 
 
+def quantile_ci_min_n(p: float, level: float = CONFIDENCE) -> int:
+    """The smallest sample size for which :func:`quantile_ci` of the ``p`` quantile has two finite ends.
+
+    Parameters
+    ----------
+    p : float
+        The quantile, in (0, 1).
+    level : float
+        Confidence level.
+
+    Returns
+    -------
+    int
+        E.g. 72 for the 5 % and 95 % quantiles at 95 %: below it the order-statistic
+        interval is one-sided.
+    """
+    a = (1.0 - level) / 2.0
+    n = 1
+    while int(stats.binom.ppf(a, n, p)) < 1 or int(stats.binom.ppf(1.0 - a, n, p)) + 1 > n:
+        n += 1
+    return n
+
+
 def wilson(k: int, n: int, level: float = CONFIDENCE) -> tuple[float, float, float]:
     """A proportion ``k / n`` with its Wilson score interval: (rate, low, high).
 
@@ -120,10 +143,13 @@ def _interval(v: tuple[float, float, float]) -> dict[str, Any]:
 
 
 def _ci_cell(v: dict[str, Any], scale: float = 1e3, fmt: str = ".3f") -> Any:
-    """A statistic and its interval, ``{"value", "ci"}``, as one table cell ``value [lo, hi]`` (default in mm)."""
+    """A statistic and its interval, ``{"value", "ci"}``, as one table cell ``value [lo, hi]`` (default in mm);
+    ``value [n too small]`` where the interval is undefined (too few scenarios)."""
     from ..tables import Cell  # noqa: PLC0415
 
     lo, hi = v["ci"]
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        return Cell(f"{scale * v['value']:{fmt}} [n too small]", numeric=True)
     return Cell(f"{scale * v['value']:{fmt}} [{scale * lo:{fmt}}, {scale * hi:{fmt}}]", numeric=True)
 
 
@@ -392,8 +418,16 @@ class SweepAnalysis:
                          100 * s["saturation_rate"]["value"]))
         cols = (Column("controller"), Column("RMSE 5 %", "mm"), Column("RMSE 50 %", "mm"), Column("RMSE 95 %", "mm"),
                 Column("max error 95 %", "mm"), Column("failed", "%", ".2f"), Column("saturated", "%", ".1f"))
+        need = {q: quantile_ci_min_n(q) for q in QUANTILES}
+        short = [q for q in QUANTILES if self.scenarios_done < need[q]]
+        plural = len(short) > 1
+        notes = (() if not short else (
+            f"n too small: the distribution-free 95 % interval{'s' if plural else ''} of the "
+            + " and ".join(f"{100 * q:g} %" for q in short) + f" quantile{'s need' if plural else ' needs'} at least "
+            + " and ".join(sorted({str(need[q]) for q in short})) + f" scenarios (here {self.scenarios_done}; "
+            "below that one end is undefined)",))
         return Table(cols, rows, title=f"Case {case}: RMSE (34) and max error over {self.scenarios_done} scenarios, "
-                                       "quantile [95 % interval]")
+                                       "quantile [95 % interval]", notes=notes)
 
     def paired_table(self, case: int) -> Any:
         """The paired differences RMSE(NPD-SMC) - RMSE(other) [mm] (a :class:`~delta_ctrl.tables.Table`).

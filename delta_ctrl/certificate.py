@@ -43,7 +43,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .bounds import Bounds, BoundsEngine, alpha_bound, compute_bounds
-from .config import check_range
+from .config import Record, check_range
 from .errors import ConfigError
 from .gains import RANGES as GAIN_RANGES
 from .gains import Gains
@@ -120,10 +120,12 @@ class Inequality:
         Parameters
         ----------
         margin : float
+            Required relative margin, e.g. 0.1 for 10 %.
 
         Returns
         -------
         bool
+            True when ``(lhs - rhs) / rhs >= margin - 1e-9``.
         """
         return self.holds and self.relative_margin >= margin - _MARGIN_RTOL
 
@@ -133,6 +135,7 @@ class Inequality:
         Returns
         -------
         dict[str, Any]
+            The inequality's id, sides [N m or N m/rad ...], margins, verdict and right-side terms.
         """
         return {
             "id": self.id, "lhs": self.lhs, "rhs": self.rhs, "margin": self.margin,
@@ -167,15 +170,9 @@ def check_bound_values(b: Any, names: tuple[str, ...]) -> dict[str, float]:
         If ``b`` is not a mapping, a bound is missing, or a value is not a finite number in
         range (V_m must be > 0).
     """
-    if not isinstance(b, Mapping):
-        raise ConfigError(f"the bound values must be a mapping of name to value, got {type(b).__name__}")
-    out = dict(b)
-    for k in names:
-        if k not in b:
-            raise ConfigError(f"the certificate needs the bound {k!r}")
-        check_range(f"bound {k}", b[k], 0.0, MAX_BOUND_VALUE, lo_open=(k == "V_m"))
-        out[k] = float(b[k])
-    return out
+    return _required_numbers(
+        b, names, not_mapping="the bound values must be a mapping of name to value", missing="bound",
+        check=lambda k, v: check_range(f"bound {k}", v, 0.0, MAX_BOUND_VALUE, lo_open=(k == "V_m")))
 
 
 def check_gain_values(gains: Any, names: tuple[str, ...]) -> dict[str, float]:
@@ -188,15 +185,24 @@ def check_gain_values(gains: Any, names: tuple[str, ...]) -> dict[str, float]:
     """
     if isinstance(gains, Gains):
         return gains.as_dict()
-    if not isinstance(gains, Mapping):
-        raise ConfigError(f"the gains must be Gains or a mapping, got {type(gains).__name__}")
-    out = dict(gains)
+    return _required_numbers(
+        gains, names, not_mapping="the gains must be Gains or a mapping", missing="gain",
+        check=lambda k, v: check_range(k, v, GAIN_RANGES[k][0], GAIN_RANGES[k][1], unit=GAIN_RANGES[k][2],
+                                       lo_open=True))
+
+
+def _required_numbers(values: Any, names: tuple[str, ...], *, not_mapping: str, missing: str,
+                      check: Callable[[str, Any], None]) -> dict[str, float]:
+    """A copy of mapping ``values`` in which each of ``names`` is present, passed ``check(name, value)``
+    and became a float; ConfigError ``not_mapping`` or "the certificate needs the <missing> 'name'"."""
+    if not isinstance(values, Mapping):
+        raise ConfigError(f"{not_mapping}, got {type(values).__name__}")
+    out = dict(values)
     for k in names:
-        if k not in gains:
-            raise ConfigError(f"the certificate needs the gain {k!r}")
-        lo, hi, unit = GAIN_RANGES[k]
-        check_range(k, gains[k], lo, hi, unit=unit, lo_open=True)
-        out[k] = float(gains[k])
+        if k not in values:
+            raise ConfigError(f"the certificate needs the {missing} {k!r}")
+        check(k, values[k])
+        out[k] = float(values[k])
     return out
 
 
@@ -288,6 +294,7 @@ class Synthesis:
         Returns
         -------
         dict[str, Any]
+            The margin, the synthesised H [N m], K_pmin [N m/rad], K_dmin [N m s/rad] and notes.
         """
         return {"margin": self.margin, "values": dict(self.values), "status": self.status,
                 "feasible": self.feasible, "headline": self.headline, "torque_limit": self.torque_limit,
@@ -300,10 +307,12 @@ class Synthesis:
         Parameters
         ----------
         given : Gains
+            The gains that were certified, for comparison.
 
         Returns
         -------
         Table
+            One row per synthesised gain.
         """
         rows = tuple((_GAIN_TITLES[k], _INEQ_OF[k], getattr(given, k), v) for k, v in self.values.items())
         return Table((Column("gain"), Column("meets"), Column("given", fmt=".5g"), Column("synthesised", fmt=".5g")),
@@ -313,7 +322,7 @@ class Synthesis:
 
 
 @dataclass(frozen=True)
-class Envelope:
+class Envelope(Record):
     """How far V_m and the trajectory's accelerations may grow with the gains still certifying."""
 
     V_m_max: float | None
@@ -328,25 +337,18 @@ class Envelope:
     """Relative tolerance of the bisections."""
     notes: tuple[str, ...] = ()
 
-    def as_dict(self) -> dict[str, Any]:
-        """Plain dict for JSON.
-
-        Returns
-        -------
-        dict[str, Any]
-        """
-        return dataclasses.asdict(self)
-
     def lines(self, V_m_now: float | None = None) -> list[str]:
         """The envelope in sentences ("none" when no V_m or no scaling certifies the gains).
 
         Parameters
         ----------
         V_m_now : float, optional
+            The current V_m [rad/s], to state how far the envelope reaches beyond it.
 
         Returns
         -------
         list[str]
+            One sentence per limit (V_m, acceleration scaling).
         """
         def amount(v: float | None, unit: str) -> str:
             if v is None:
@@ -392,6 +394,7 @@ class Certificate:
         Returns
         -------
         str
+            ``"CERTIFIED: ..."`` or ``"NOT CERTIFIED: (15) fails by ..."``, naming the worst failure.
         """
         if self.certified:
             worst = min(self.inequalities, key=lambda i: i.relative_margin)
@@ -407,6 +410,7 @@ class Certificate:
         Returns
         -------
         dict[str, tuple[str, float]]
+            Inequality id (``"15"``, ...) to the name and value of its largest right-side term; empty when all hold.
         """
         return {i.id: max(i.terms.items(), key=lambda kv: kv[1]) for i in self.inequalities if not i.holds}
 
@@ -416,6 +420,7 @@ class Certificate:
         Returns
         -------
         Table
+            One row per inequality.
         """
         rows = tuple((f"({i.id})", i.lhs_name, i.lhs, i.rhs, i.margin, Cell(f"{100 * i.relative_margin:+.1f} %", numeric=True),
                       Cell("holds" if i.holds else "fails", "ok" if i.holds else "fail"),
@@ -431,6 +436,7 @@ class Certificate:
         Returns
         -------
         str
+            Several lines for a terminal.
         """
         out = [self.bounds.text(), "", self.table().text()]
         if self.synthesis is not None:
@@ -449,6 +455,7 @@ class Certificate:
         Returns
         -------
         dict[str, Any]
+            Gains, bounds, inequalities, verdict, trajectory summary, synthesis and envelope (when computed).
         """
         return {
             "certified": self.certified,
@@ -475,12 +482,16 @@ def certify(gains: Gains, bounds: Bounds, *, case: int | None = None,
     gains : Gains
         The gains of the laws (10)-(14).
     bounds : Bounds
+        The computed bounds (beta2, K_c, K_G, mu, V_m, alpha, l_d are needed).
     case : int, optional
+        The paper's case, recorded in the certificate.
     trajectory : TrajectorySummary, optional
+        The trajectory the bounds were computed for, recorded in the certificate.
 
     Returns
     -------
     Certificate
+        The three inequalities with margins and terms, and the verdict.
 
     Raises
     ------
@@ -518,6 +529,7 @@ def synthesize(gains: Gains, bound_values: Mapping[str, float],
     Returns
     -------
     Synthesis
+        The smallest gains, with notes (e.g. H beyond the torque limit).
     """
     if not isinstance(gains, Gains):
         raise ConfigError(f"synthesize needs Gains, got {type(gains).__name__}")
@@ -570,11 +582,14 @@ def at_speed(bound_values: Mapping[str, float], V_m: float) -> dict[str, float]:
     Parameters
     ----------
     bound_values : Mapping[str, float]
+        Bound name to value (:meth:`Bounds.values`).
     V_m : float
+        The new joint speed bound [rad/s].
 
     Returns
     -------
     dict[str, float]
+        A copy with V_m replaced and mu scaled as K_c V_m.
 
     Raises
     ------
@@ -624,6 +639,7 @@ class MarginCurve:
         Returns
         -------
         dict[str, Any]
+            ``V_m`` [rad/s] and each inequality's margins as lists.
         """
         return {"V_m": self.V_m.tolist(), "margins": {k: v.tolist() for k, v in self.margins.items()},
                 "relative": {k: v.tolist() for k, v in self.relative.items()}, "l_d": self.l_d.tolist(),
@@ -653,6 +669,7 @@ def margins_against_speed(gains: Gains, bounds: Bounds, engine: BoundsEngine, V_
     Returns
     -------
     MarginCurve
+        The margins of (15)-(17) at each V_m.
     """
     grid = np.asarray(V_m, dtype=float).reshape(-1)
     if grid.size == 0 or not np.all(np.isfinite(grid) & (grid > 0)):
@@ -693,6 +710,7 @@ def envelope(gains: Gains, bounds: Bounds, engine: BoundsEngine, *, qd_d: ArrayL
     Returns
     -------
     Envelope
+        The largest V_m [rad/s] and acceleration scaling, each found by bisection to ``rtol``.
 
     Notes
     -----
@@ -806,6 +824,7 @@ def certify_trajectory(
     Returns
     -------
     Certificate
+        With its bounds, and the synthesis and envelope when asked for.
     """
     engine = engine if engine is not None else BoundsEngine(model, workspace, mismatch)
     bounds = compute_bounds(model, qd_d=qd_d, qdd_d=qdd_d, t=t, lam=gains.lam, samples=samples,

@@ -32,7 +32,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .controllers import PARAMETER_NAMES, ControllerSpec, control_torque, parameter_vector
+from .controllers import PARAMETER_NAMES, ControllerSpec, control_torque, parameter_vector, tracking_errors
 from .errors import ConfigError
 from .fileio import atomic_directory, MARKER
 from .gains import Gains
@@ -66,11 +66,12 @@ def step_function(spec: ControllerSpec, gains: Gains | None = None, n: int = 3) 
         Named ``delta_ctrl_law_casadi``; inputs as above, output ``tau``.
     """
     q, q_d, qd_d, v = (ca.SX.sym(name, n) for name in _INPUTS)
+    e, ed = tracking_errors(q_d, q, qd_d, v)
     if gains is None:
         p = ca.SX.sym("p", len(PARAMETER_NAMES))
-        tau = control_torque(spec, q_d - q, qd_d - v, p)
+        tau = control_torque(spec, e, ed, p)
         return ca.Function(_CASADI_NAME, [q, q_d, qd_d, v, p], [tau], [*_INPUTS, "p"], ["tau"])
-    tau = control_torque(spec, q_d - q, qd_d - v, ca.DM(parameter_vector(gains, spec.boundary_layer)))
+    tau = control_torque(spec, e, ed, ca.DM(parameter_vector(gains, spec.boundary_layer)))
     return ca.Function(_CASADI_NAME, [q, q_d, qd_d, v], [tau], list(_INPUTS), ["tau"])
 
 
@@ -125,6 +126,7 @@ def generate_c(spec: ControllerSpec, gains: Gains | None = None, *, bake_gains: 
     Returns
     -------
     ExportedLaw
+        The generated texts (C source, header, example, README), not yet written anywhere.
     """
     gains = gains if gains is not None else Gains.paper()
     f = step_function(spec, gains if bake_gains else None)
@@ -164,11 +166,15 @@ def export_c(out: str | Path, spec: ControllerSpec, gains: Gains | None = None, 
     Parameters
     ----------
     out : str | Path
+        Directory to write (created, or replaced when it holds a previous export).
     spec : ControllerSpec
         The law and its switching function.
     gains : Gains, optional
+        Gains baked in (with ``bake_gains``) and used by the example; default the paper's.
     bake_gains : bool, optional
+        Compile the gains in as constants instead of taking the parameter vector p.
     gains_source : str, optional
+        Where the gains came from, quoted in the README and the header.
 
     Returns
     -------

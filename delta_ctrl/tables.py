@@ -182,6 +182,7 @@ class Table:
         Returns
         -------
         list[list[str]]
+            One list per row, one string per column.
         """
         return [[format_value(v, c.fmt) for v, c in zip(row, self.columns)] for row in self.rows]
 
@@ -191,6 +192,7 @@ class Table:
         Returns
         -------
         list[list[bool]]
+            One list per row, one flag per column.
         """
         return [[_is_number(v) or (isinstance(v, Cell) and v.numeric) for v in row] for row in self.rows]
 
@@ -200,10 +202,12 @@ class Table:
         Parameters
         ----------
         name : str
+            A column's name.
 
         Returns
         -------
         list[Any]
+            One value per row.
         """
         k = [c.name for c in self.columns].index(name)
         return [r[k] for r in self.rows]
@@ -214,6 +218,7 @@ class Table:
         Returns
         -------
         list[dict[str, Any]]
+            One dict per row.
         """
         return [{c.name: (v.text if isinstance(v, Cell) else v) for c, v in zip(self.columns, r)} for r in self.rows]
 
@@ -223,6 +228,7 @@ class Table:
         Returns
         -------
         str
+            The lines joined by newlines.
         """
         cells = self.cells()
         nums = self.numeric()
@@ -249,6 +255,7 @@ class Table:
         Returns
         -------
         str
+            An HTML fragment.
         """
         out = []
         if self.title:
@@ -327,10 +334,12 @@ class Section:
         Parameters
         ----------
         *blocks : Block | Iterable[Block]
+            Paragraphs, tables, figures, headings (or iterables of them), in order.
 
         Returns
         -------
         Section
+            ``self``, for chaining.
         """
         for b in blocks:
             if isinstance(b, (Heading, Paragraph, Bullets, Table, Figure)):
@@ -345,6 +354,7 @@ class Section:
         Returns
         -------
         list[Table]
+            In order.
         """
         return [b for b in self.blocks if isinstance(b, Table)]
 
@@ -354,6 +364,7 @@ class Section:
         Returns
         -------
         list[Figure]
+            In order.
         """
         return [b for b in self.blocks if isinstance(b, Figure)]
 
@@ -363,6 +374,7 @@ class Section:
         Returns
         -------
         str
+            Heading, paragraphs and tables as text, several lines.
         """
         out = [self.heading, "=" * len(self.heading)]
         for b in self.blocks:

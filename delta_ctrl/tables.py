@@ -121,10 +121,12 @@ def count_text(n: int) -> str:
     Parameters
     ----------
     n : int
+        The count (e.g. Sobol samples), >= 0.
 
     Returns
     -------
     str
+        ``"10^6"``, ``"2^13"`` or the decimal integer.
     """
     n = int(n)
     if n >= 1000:

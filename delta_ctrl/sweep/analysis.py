@@ -69,9 +69,7 @@ def quantile_ci(x: NDArray[np.float64], p: float, level: float = CONFIDENCE) -> 
     if n == 0:
         return math.nan, math.nan, math.nan
     value = float(np.quantile(xs, p, method="inverted_cdf"))
-    a = (1.0 - level) / 2.0
-    lo = int(stats.binom.ppf(a, n, p))
-    hi = int(stats.binom.ppf(1.0 - a, n, p)) + 1
+    lo, hi = _order_ranks(n, p, level)
     low = float(xs[lo - 1]) if lo >= 1 else -math.inf
     high = float(xs[hi - 1]) if hi <= n else math.inf
     return value, low, high
@@ -93,11 +91,17 @@ def quantile_ci_min_n(p: float, level: float = CONFIDENCE) -> int:
         E.g. 72 for the 5 % and 95 % quantiles at 95 %: below it the order-statistic
         interval is one-sided.
     """
-    a = (1.0 - level) / 2.0
     n = 1
-    while int(stats.binom.ppf(a, n, p)) < 1 or int(stats.binom.ppf(1.0 - a, n, p)) + 1 > n:
+    while not (_order_ranks(n, p, level)[0] >= 1 and _order_ranks(n, p, level)[1] <= n):
         n += 1
     return n
+
+
+def _order_ranks(n: int, p: float, level: float) -> tuple[int, int]:
+    """The 1-based ranks (l, u) of the order statistics bounding the ``p`` quantile of n samples
+    (l < 1 or u > n: that end is undefined)."""
+    a = (1.0 - level) / 2.0
+    return int(stats.binom.ppf(a, n, p)), int(stats.binom.ppf(1.0 - a, n, p)) + 1
 
 
 def wilson(k: int, n: int, level: float = CONFIDENCE) -> tuple[float, float, float]:

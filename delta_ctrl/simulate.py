@@ -254,6 +254,12 @@ class SimResult:
     """(N, 3) the controller's torque at t_k before the actuators' limit [N m] (equal to
     :attr:`tau` without saturation and delay); its peak against tau_max says whether the
     gains ask for more than the robot can give."""
+    end_state: NDArray[np.float64] | None = None
+    """(15,) the closed loop's whole state after the last sample: q, q dot, the previous
+    encoder reading, the velocity estimate and the torque computed at the last sample (applied
+    next, with a one-sample delay). A run of the next samples started from it
+    (``Simulator.run_many(..., initial_states=[r.end_state])``) continues this run exactly:
+    the same compiled step on the same numbers, bit for bit."""
 
     @property
     def errors(self) -> NDArray[np.float64]:
@@ -280,7 +286,8 @@ class SimResult:
         cut = {name: getattr(self, name)[k:] for name in ("t", "q", "qd", "tau", "x", "x_des", "q_des")}
         return SimResult(**cut, controller=self.controller, plant=self.plant, gains=self.gains,
                          info={**self.info, "from": float(t0)},
-                         tau_command=None if self.tau_command is None else self.tau_command[k:])
+                         tau_command=None if self.tau_command is None else self.tau_command[k:],
+                         end_state=self.end_state)
 
     def lyapunov(self, model: DeltaModel, qd_des: ArrayLike, qdd_des: ArrayLike, *,
                  bound_values: Mapping[str, float] | None = None) -> "LyapunovMonitor":
@@ -720,6 +727,7 @@ class Simulator:
         disturbances: Sequence[ArrayLike | None] | None = None,
         encoder_offsets: Sequence[ArrayLike | None] | None = None,
         plants: Sequence[PlantSpec] | None = None,
+        initial_states: Sequence[ArrayLike | None] | None = None,
         check: bool = True,
     ) -> list[SimResult]:
         """Simulate several runs on the same reference at once, in one mapped call.
@@ -745,7 +753,11 @@ class Simulator:
         plants : sequence of PlantSpec, optional
             Plant realisations (default: the simulator's plant); each must share the
             simulator's structure. Their continuous values enter at run time: no compile.
-
+        initial_states : sequence of array_like (15,) or None, optional
+            Start each run from this whole loop state (the :attr:`SimResult.end_state` of
+            a run of the preceding samples, with the same gains, law, offsets and plant)
+            instead of at rest on the reference's first sample: a run split in two is
+            the unsplit run exactly. None (default, or per run): :meth:`initial_state`.
         check : bool, optional
             Raise on the first diverging run (default). With False no run raises: each
             result's ``info["diverged"]`` holds the message, or None (e.g. for a tuner,
@@ -775,6 +787,7 @@ class Simulator:
         dists = _per_run(list(disturbances) if disturbances is not None else [None], m, "disturbances")
         offs = _per_run(list(encoder_offsets) if encoder_offsets is not None else [None], m, "encoder_offsets")
         plant_list = _per_run(list(plants) if plants is not None else [self.plant], m, "plants")
+        starts = _per_run(list(initial_states) if initial_states is not None else [None], m, "initial_states")
         n = len(ref.t)
         inputs: dict[int, NDArray[np.float64]] = {}  # runs without their own disturbance share their plant's
         Rs = []
@@ -791,7 +804,8 @@ class Simulator:
                 vectors[id(pl)] = self.plant_vector(pl)
         P = np.stack([np.concatenate([self._control_vector(g, s, o), vectors[id(pl)]])
                       for g, s, o, pl in zip(gains, specs, offs, plant_list)])
-        Z0 = np.stack([self.initial_state(ref, o, pl) for o, pl in zip(offs, plant_list)])
+        Z0 = np.stack([self.initial_state(ref, o, pl) if z is None else _loop_state(z)
+                       for o, pl, z in zip(offs, plant_list, starts)])
         total = Rs[0].shape[0]
         states = np.empty((m, total + 1, _N_STATE))
         torques = np.empty((m, total, 3))
@@ -820,7 +834,7 @@ class Simulator:
                 tau=torques[k, :n].copy(), x=xs[k, :n].copy(), x_des=ref.x.copy(), q_des=ref.q.copy(),
                 controller=specs[k], plant=plant_list[k].name, gains=gains[k],
                 info={"dt": self.dt, "substeps": self.substeps, "diverged": problems[k]},
-                tau_command=commanded[k, :n].copy(),
+                tau_command=commanded[k, :n].copy(), end_state=states[k, n].copy(),
             )
             for k in range(m)
         ]
@@ -877,7 +891,7 @@ class Simulator:
         if m == 1:
             return evaluate_dense(self._run_function(total), args)
         if self.threads <= 1:
-            return evaluate_dense(self._mapped(total, m, "serial"), args)
+            return self._evaluate_one_by_one(total, m, args)
         key = (self._key, self.threads)
         mode = _PARALLEL_MODE.get(key)
         if mode is not None:
@@ -890,6 +904,15 @@ class Simulator:
             times[name] = time.perf_counter() - t0
         _PARALLEL_MODE[key] = min(times, key=lambda k: times[k])
         return out
+
+    def _evaluate_one_by_one(self, total: int, m: int, args: list[NDArray[np.float64]]) -> list[NDArray[np.float64]]:
+        """``m`` runs, one call of the single-run function each: what a serial map computes
+        (the same compiled function on the same numbers), without building a ``Function.map``
+        per batch size (~0.13 s each, paid again by every worker process of a sweep)."""
+        fn = self._run_function(total)
+        z0, R, p = args
+        parts = [evaluate_dense(fn, [z0[i], R[i * total:(i + 1) * total], p[i]]) for i in range(m)]
+        return [np.hstack([part[j] for part in parts]) for j in range(len(parts[0]))]
 
     def _problems(self, states: NDArray[np.float64], cond: NDArray[np.float64], ref: Reference,
                   specs: Sequence[ControllerSpec]) -> list[str | None]:
@@ -993,6 +1016,17 @@ def _segments(n: int) -> list[tuple[int, int]]:
         out.append((start, start + small))
         start += small
     return out
+
+
+def _loop_state(z: ArrayLike) -> NDArray[np.float64]:
+    """A given initial loop state (:attr:`SimResult.end_state`), checked for its shape.
+
+    Not for finiteness: a state that is not finite is a divergence at the run's first
+    sample, reported as such by the run's check like any other."""
+    a = np.asarray(z, dtype=float)
+    if a.shape != (_N_STATE,):
+        raise ConfigError(f"an initial state must have {_N_STATE} entries (SimResult.end_state), got shape {a.shape}")
+    return a
 
 
 def _per_run(items: Sequence[Any], m: int, name: str) -> list[Any]:

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from delta_ctrl import DeltaModel, SimulationError
+from delta_ctrl.errors import ConfigError
 from delta_ctrl.controllers import ControllerSpec
 from delta_ctrl.gains import Gains
 from delta_ctrl.plant import load_plant
@@ -84,8 +85,12 @@ def test_diverging_gain_raises_with_the_time(model: DeltaModel) -> None:
     assert "nan" not in str(exc.value)
 
 
-def test_run_many_equals_single_runs(model: DeltaModel, ref: Reference) -> None:
+@pytest.mark.parametrize("threads", [1, 2])
+def test_run_many_equals_single_runs(model: DeltaModel, ref: Reference, threads: int) -> None:
+    # threads = 1 (a sweep's worker): one call of the single-run function per run;
+    # 2: a mapped call, on threads or serial as measured. Either is the single run, bitwise.
     sim = Simulator(model, LAB)
+    sim.threads = threads
     specs = [ControllerSpec("npd"), ControllerSpec("pd-smc"), ControllerSpec("npd-smc", "sat", 0.5)]
     gains = [PAPER, PAPER.replace(h=1.5), PAPER.replace(kp0=2.0)]
     offsets = sim.encoder_offsets(3, seed=4)
@@ -94,6 +99,37 @@ def test_run_many_equals_single_runs(model: DeltaModel, ref: Reference) -> None:
         one = sim.run_many(ref, [g], [s], encoder_offsets=[o])[0]
         np.testing.assert_allclose(res.q, one.q, rtol=0, atol=0)
         np.testing.assert_allclose(res.tau, one.tau, rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("split", [137, 256, 400])
+def test_a_run_continued_from_its_end_state_is_the_unsplit_run(model: DeltaModel, ref: Reference, split: int) -> None:
+    """A hold, then the motion from the hold's end state (what a sweep shares between cases),
+    equals the run of hold and motion in one piece, bit for bit (rtol = atol = 0): the same
+    compiled step on the same numbers, wherever the chunks of samples begin. The lab plant
+    with sign switching, whose RMSE moves by per cent at a perturbation of 1e-6 N m, makes
+    any difference in the carried state (encoder memory, filter, delayed torque) visible;
+    the split falls inside a 256-sample chunk, on its boundary and in the short chunks."""
+    sim = Simulator(model, LAB)
+    full_ref = ref.with_lead_in(0.4)  # 400 samples of hold, then the 301 of the motion
+    specs = [ControllerSpec("npd"), ControllerSpec("pd-smc"), ControllerSpec("npd-smc", "sign")]
+    offsets = list(sim.encoder_offsets(3, seed=2))
+    whole = sim.run_many(full_ref, [PAPER], specs, encoder_offsets=offsets)
+    cut = [Reference(*(getattr(full_ref, k)[sl] for k in ("t", "q", "qd", "x")))
+           for sl in (slice(None, split), slice(split, None))]
+    first = sim.run_many(cut[0], [PAPER], specs, encoder_offsets=offsets)
+    second = sim.run_many(cut[1], [PAPER], specs, encoder_offsets=offsets,
+                          initial_states=[r.end_state for r in first])
+    for w, a, b in zip(whole, first, second):
+        for name in ("q", "qd", "tau", "x", "tau_command"):
+            np.testing.assert_array_equal(np.vstack([getattr(a, name), getattr(b, name)]), getattr(w, name),
+                                          err_msg=name)
+        np.testing.assert_array_equal(b.end_state, w.end_state)
+        assert w.after(0.0).metrics().rmse == b.after(0.0).metrics().rmse  # the motion's metrics: rtol = 0
+    # the sign loop does depend on where it starts: from rest, the second part is another run
+    fresh = sim.run_many(cut[1], [PAPER], specs[2:], encoder_offsets=offsets[2:])[0]
+    assert np.abs(fresh.q - second[2].q).max() > 1e-6
+    with pytest.raises(ConfigError, match="initial state must have 15 entries"):
+        sim.run_many(cut[1], [PAPER], specs[:1], initial_states=[np.zeros(6)])
 
 
 def test_python_loop_over_the_step_equals_the_compiled_run(model: DeltaModel, ref: Reference) -> None:

@@ -1,6 +1,6 @@
 """Sweeps end to end (:mod:`delta_ctrl.sweep`): executors agree, resume after SIGKILL, divergence as a result.
 
-Kept small (a short hold, case 1, a few scenarios) for the CI budget.
+Kept small (a short hold, a few scenarios) for the CI budget.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from delta_ctrl.trajectory import case_trajectory
 SMALL = """
 [sweep]
 seed = 7
-cases = [1]
+cases = [1, 2]
 lead_in = 0.2
 [parameters.payload_mass]
 distribution = "uniform"
@@ -66,23 +66,27 @@ def _assert_tables_equal(a: dict, b: dict) -> None:
 
 def test_each_row_is_the_simulator_on_that_scenario(local_run) -> None:
     """A row of the sweep equals a run of the simulator alone on the scenario's plant, gains
-    and offsets (rtol 1e-12), and the plant's parameters do act on the result."""
+    and offsets, hold and motion in one piece, bit for bit (rtol = 0), in both cases: the
+    sweep runs the hold once for both cases and continues each from its end state; and the
+    plant's parameters do act on the result."""
     spec, table = local_run.spec, local_run.table
     rows = spec.sample(0, 6)
     model = DeltaModel()
-    traj = case_trajectory(1, model=model)
-    ref = Reference.from_trajectory(traj).with_lead_in(spec.lead_in)
     i = 3
     row = {k: v[i] for k, v in rows.items()}
     plant, gains = spec.scenario_plant(row), spec.scenario_gains(row)
     offset = np.array([row[f"encoder_offset_{j}"] for j in (1, 2, 3)])
     sim = Simulator(model, plant)
-    for law in spec.controllers:
-        alone = sim.run_many(ref, [gains], [ControllerSpec(law, spec.switch, spec.boundary_layer)],
-                             encoder_offsets=[offset])[0]
-        rmse = alone.after(float(traj.t[0])).metrics().rmse
-        sel = (table["scenario"] == i) & (table["controller"] == law) & (table["case"] == 1)
-        assert table["rmse"][sel][0] == pytest.approx(rmse, rel=1e-12)
+    for case in (1, 2):
+        traj = case_trajectory(case, model=model)
+        ref = Reference.from_trajectory(traj).with_lead_in(spec.lead_in)
+        for law in spec.controllers:
+            alone = sim.run_many(ref, [gains], [ControllerSpec(law, spec.switch, spec.boundary_layer)],
+                                 encoder_offsets=[offset])[0]
+            met = alone.after(float(traj.t[0])).metrics()
+            sel = (table["scenario"] == i) & (table["controller"] == law) & (table["case"] == case)
+            for k in ("rmse", "max_error", "peak_torque", "chattering"):
+                assert table[k][sel][0] == getattr(met, k), (case, law, k)  # rtol = 0
     # scenarios differ in their plants, so their RMSE differs (no parameter is ignored)
     npd = table["rmse"][(table["controller"] == "npd")]
     assert len(np.unique(npd)) == len(npd)

@@ -85,7 +85,16 @@ class ChunkTask:
 
 
 class _Context:
-    """What a worker builds once per sweep: the model, the compiled loop, the references."""
+    """What a worker builds once per sweep: the model, the compiled loop, the references.
+
+    The hold before the motion (``lead_in``) is most of a run's samples. Cases whose holds
+    are the same samples (the same start point and times, hence the same reference and
+    disturbance inputs) share one: :attr:`groups` lists, per distinct hold, the cases that
+    continue it; each continues from the hold's whole loop state
+    (:attr:`~delta_ctrl.simulate.SimResult.end_state`), which is the unsplit run exactly.
+    A hold is shared between cases only, never between controllers or scenarios: its
+    trajectory depends on the law, the gains, the plant and the encoder offsets.
+    """
 
     def __init__(self, spec: SweepSpec, robot: DeltaParams) -> None:
         from ..model import DeltaModel
@@ -97,6 +106,24 @@ class _Context:
         self.trajectories = {c: case_trajectory(c, law=spec.time_law, model=self.model) for c in spec.cases}
         self.references = {c: Reference.from_trajectory(tr).with_lead_in(spec.lead_in)
                            for c, tr in self.trajectories.items()}
+        #: per case, the motion after the hold (None: no hold of at least 2 samples to split off)
+        self.motions: dict[int, Reference | None] = {}
+        #: (hold, cases continuing it); hold None: each of the cases runs unsplit
+        self.groups: list[tuple[Reference | None, list[int]]] = []
+        for c, full in self.references.items():
+            n0 = len(full.t) - len(self.trajectories[c].t)
+            if n0 < 2:  # a Reference needs 2 samples
+                self.motions[c] = None
+                self.groups.append((None, [c]))
+                continue
+            hold = Reference(full.t[:n0], full.q[:n0], full.qd[:n0], full.x[:n0])
+            self.motions[c] = Reference(full.t[n0:], full.q[n0:], full.qd[n0:], full.x[n0:])
+            for h, cases in self.groups:
+                if h is not None and all(np.array_equal(getattr(h, k), getattr(hold, k)) for k in ("t", "q", "qd", "x")):
+                    cases.append(c)
+                    break
+            else:
+                self.groups.append((hold, [c]))
 
 
 _CONTEXTS: dict[tuple[str, DeltaParams], _Context] = {}
@@ -114,17 +141,44 @@ def _context(spec: SweepSpec, robot: DeltaParams) -> _Context:
 _T_RE = re.compile(r"at t = (-?[0-9.]+(?:e[-+]?\d+)?) s")
 
 
-def _run_isolating(sim: Any, ref: Any, gains: list, specs: list, offsets: list, plants: list) -> list[Any]:
-    """``sim.run_many`` on the runs; a diverging batch is bisected until each diverging run
-    is alone, and comes back as its :class:`SimulationError` (the others as results)."""
+def _run_isolating(sim: Any, ref: Any, gains: list, specs: list, offsets: list, plants: list,
+                   starts: list | None = None) -> list[Any]:
+    """``sim.run_many`` on the runs (from the loop states ``starts``, if given); a diverging
+    batch is bisected until each diverging run is alone, and comes back as its
+    :class:`SimulationError` (the others as results)."""
     try:
-        return sim.run_many(ref, gains, specs, encoder_offsets=offsets, plants=plants)
+        return sim.run_many(ref, gains, specs, encoder_offsets=offsets, plants=plants, initial_states=starts)
     except SimulationError as exc:
         if len(specs) == 1:
             return [exc]
         h = len(specs) // 2
-        return (_run_isolating(sim, ref, gains[:h], specs[:h], offsets[:h], plants[:h])
-                + _run_isolating(sim, ref, gains[h:], specs[h:], offsets[h:], plants[h:]))
+        return (_run_isolating(sim, ref, gains[:h], specs[:h], offsets[:h], plants[:h], starts and starts[:h])
+                + _run_isolating(sim, ref, gains[h:], specs[h:], offsets[h:], plants[h:], starts and starts[h:]))
+
+
+def _run_cases(ctx: _Context, gains: list, specs: list, offsets: list, plants: list) -> dict[int, list[Any]]:
+    """Per case, the runs (result of the motion, or the :class:`SimulationError` of the run)
+    of the batch: each distinct hold once, then every case sharing it from its end state.
+    A run that diverges in the hold is that error for each of those cases, as in the
+    unsplit run."""
+    out: dict[int, list[Any]] = {}
+    for hold, cases in ctx.groups:
+        if hold is None:
+            for case in cases:
+                out[case] = _run_isolating(ctx.sim, ctx.references[case], gains, specs, offsets, plants)
+            continue
+        held = _run_isolating(ctx.sim, hold, gains, specs, offsets, plants)
+        ok = [k for k, r in enumerate(held) if not isinstance(r, SimulationError)]
+        for case in cases:
+            runs = list(held)
+            if ok:
+                pick = lambda items: [items[k] for k in ok]  # noqa: E731
+                moved = _run_isolating(ctx.sim, ctx.motions[case], pick(gains), pick(specs), pick(offsets),
+                                       pick(plants), [held[k].end_state for k in ok])
+                for k, r in zip(ok, moved):
+                    runs[k] = r
+            out[case] = runs
+    return out
 
 
 def evaluate_chunk(task: ChunkTask) -> dict[str, NDArray[Any]]:
@@ -159,15 +213,16 @@ def evaluate_chunk(task: ChunkTask) -> dict[str, NDArray[Any]]:
     cols: dict[str, list[Any]] = {"case": [], "controller": [], "diverged": [], "reason": []}
     cols.update({k: [] for k in METRICS})
     param_cols: dict[str, list[Any]] = {k: [] for k in rows}
+    by_case = _run_cases(ctx, gains * len(specs), [s for s in specs for _ in range(m)], offsets * len(specs),
+                         plants * len(specs))
     for case in spec.cases:
-        ref, traj = ctx.references[case], ctx.trajectories[case]
+        traj = ctx.trajectories[case]
         t0 = float(traj.t[0])
         margins = []
         for g in gains:
             b = {**task.bounds[case], "alpha": alpha_bound(traj.qd, traj.qdd, g.lam).value}
             margins.append(inequalities(g, b)[0].margin)
-        runs = _run_isolating(ctx.sim, ref, gains * len(specs), [s for s in specs for _ in range(m)],
-                              offsets * len(specs), plants * len(specs))
+        runs = by_case[case]
         for j, s in enumerate(specs):
             for i in range(m):
                 res = runs[j * m + i]

@@ -738,7 +738,9 @@ class Simulator:
         batch of that structure (:attr:`parallel_mode` tells which). On this 2-core machine
         under the other helpers' load threads won by 1.0-1.6x when measured (issue 16), but
         the measurement decides, not that figure. A single run is one call of the compiled
-        chunks chained (no mapping).
+        chunks chained (no mapping), and so is each run with :attr:`threads` = 1 (a sweep's
+        worker process, which is one core): the same numbers as a serial map, without
+        building one per batch size.
 
         Parameters
         ----------
@@ -813,7 +815,11 @@ class Simulator:
         cond = np.empty((m, total, 5))
         commanded = np.empty((m, total, 3))
         states[:, 0] = Z0
-        for a, b in _run_blocks(m):  # power-of-two blocks: a few mapped functions serve any batch size
+        # one thread (a sweep's worker): one call of the single-run function per run, its
+        # outputs written in place; what a serial map computes, without building a
+        # Function.map per batch size (~0.13 s each, paid again by every worker process)
+        blocks = _run_blocks(m) if self.threads > 1 else [(k, k + 1) for k in range(m)]
+        for a, b in blocks:  # power-of-two blocks: a few mapped functions serve any batch size
             mb = b - a
             R = Rs[a] if mb == 1 else np.concatenate(Rs[a:b])
             Z, T, X, D, U = self._evaluate_batch(total, mb, [Z0[a:b], R, P[a:b]])
@@ -890,8 +896,6 @@ class Simulator:
         """Evaluate ``m`` runs in one call, mapped on threads or serially, whichever measured faster."""
         if m == 1:
             return evaluate_dense(self._run_function(total), args)
-        if self.threads <= 1:
-            return self._evaluate_one_by_one(total, m, args)
         key = (self._key, self.threads)
         mode = _PARALLEL_MODE.get(key)
         if mode is not None:
@@ -904,15 +908,6 @@ class Simulator:
             times[name] = time.perf_counter() - t0
         _PARALLEL_MODE[key] = min(times, key=lambda k: times[k])
         return out
-
-    def _evaluate_one_by_one(self, total: int, m: int, args: list[NDArray[np.float64]]) -> list[NDArray[np.float64]]:
-        """``m`` runs, one call of the single-run function each: what a serial map computes
-        (the same compiled function on the same numbers), without building a ``Function.map``
-        per batch size (~0.13 s each, paid again by every worker process of a sweep)."""
-        fn = self._run_function(total)
-        z0, R, p = args
-        parts = [evaluate_dense(fn, [z0[i], R[i * total:(i + 1) * total], p[i]]) for i in range(m)]
-        return [np.hstack([part[j] for part in parts]) for j in range(len(parts[0]))]
 
     def _problems(self, states: NDArray[np.float64], cond: NDArray[np.float64], ref: Reference,
                   specs: Sequence[ControllerSpec]) -> list[str | None]:

@@ -70,3 +70,19 @@ def test_findings_at_n_2000(tmp_path: Path) -> None:
     assert all(c[k]["margin15"]["max"] < 0 for k in c)
     assert max(abs(v) for k in c for v in c[k]["margin15"]["spearman_rmse"].values()) <= 0.13 + 0.005
     assert all(s["failed"] == 0 and s["saturation_rate"]["value"] == 0 for k in c for s in c[k]["controllers"].values())
+
+
+def test_shared_hold_share_of_the_samples() -> None:
+    """The README's share of the samples a sweep simulates with the hold shared by the cases:
+    (hold + each case's motion) / (each case's hold and motion in one piece), from the
+    default file's references (exact counts; the 0.5-unit rounding of the printed %)."""
+    from delta_ctrl.params import DeltaParams
+    from delta_ctrl.sweep import SWEEP_DEFAULT_FILE, load_scenarios
+    from delta_ctrl.sweep.runner import _context
+
+    ctx = _context(load_scenarios(SWEEP_DEFAULT_FILE), DeltaParams.paper())
+    (hold, cases), = ctx.groups  # one hold, shared by both cases
+    assert sorted(cases) == [1, 2]
+    shared = len(hold.t) + sum(len(ctx.motions[c].t) for c in cases)
+    whole = sum(len(ctx.references[c].t) for c in cases)
+    check("which is the run in one piece bit for bit, with {} % of its samples", [100 * shared / whole])

@@ -9,6 +9,16 @@ one row per (scenario, case, controller) with the scenario's parameters, the met
 (34)-(35) of the motion, the share of saturated samples, a divergence flag with its
 time and reason, and the scenario's margin of the certificate's inequality (15).
 
+The hold of the start point before the motion (``lead_in``, 4 s against motions of
+0.45-0.51 s) was 89 % of the simulated samples. The cases start at the same point, so a
+(scenario, controller) holds once for all of them: the hold runs once, and each case's
+motion runs from the hold's whole loop state (:attr:`~delta_ctrl.simulate.SimResult.end_state`:
+the plant's state, the encoder's previous reading, the velocity filter, the delayed torque).
+That is the unsplit run bit for bit, the same compiled step on the same numbers
+(``tests/test_simulate.py``, ``tests/test_sweep.py``), at 55 % of its samples for two cases.
+The hold is not shared between controllers or scenarios: its trajectory depends on the law,
+the gains, the plant and the encoder offsets.
+
 Executors (the same driver loop, :func:`run_sweep`, consumes the completed tasks):
 
 - local, one worker: the tasks run in this process;

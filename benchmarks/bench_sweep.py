@@ -12,6 +12,9 @@ Other programs loading the machine lower every figure; the ratios are measured i
 same run, one after the other.
 
     .venv/bin/python benchmarks/bench_sweep.py [--n 2000] [--n-large 10000] [--lead-in S] [--chunk 50]
+
+``--n-large 0`` measures the throughput only, ``--n 0`` the large run only (e.g. as two
+short exclusive holds of the machine).
 """
 
 from __future__ import annotations
@@ -32,10 +35,35 @@ def rate(spec, n: int, chunk: int, **kw) -> tuple[float, float]:
     return n / wall, wall
 
 
+def _load() -> str:
+    """The load averages over 1, 5 and 15 minutes."""
+    return " ".join(f"{v:.2f}" for v in os.getloadavg())
+
+
+def throughput(spec, n: int, chunk: int) -> None:
+    """Scenarios per second on 1 and 2 local workers and on a LocalCluster of 2, with the goals' verdicts.
+
+    Each wall time includes starting the workers (a sweep's real cost); the cluster is
+    started before its clock starts (an existing cluster, as ``--scheduler`` assumes)."""
+    r1, w1 = rate(spec, n, chunk, workers=1)
+    print(f"local, 1 worker:   {r1:8.2f} scenarios/s  (N = {n}: {w1:.1f} s)")
+    r2, w2 = rate(spec, n, chunk, workers=2)
+    print(f"local, 2 workers:  {r2:8.2f} scenarios/s  (N = {n}: {w2:.1f} s)")
+    print(f"  speed-up 1 -> 2 workers: {r2 / r1:.2f}x (goal >= 1.8x): {verdict(r2 / r1, 1.8)}")
+    import distributed
+
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", processes=True,
+                                  dashboard_address=None, silence_logs=40) as cluster:
+        rc, wc = rate(spec, n, chunk, scheduler=cluster.scheduler_address)
+    print(f"LocalCluster, 2 workers: {rc:8.2f} scenarios/s  (N = {n}: {wc:.1f} s)")
+    print(f"  cluster / local (2 workers): {rc / r2:.2f} (goal >= 0.8): {verdict(rc / r2, 0.8)}")
+    print(f"load average {_load()} after the throughput runs")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenarios", default=str(SWEEP_DEFAULT_FILE))
-    ap.add_argument("--n", type=int, default=2000, help="scenarios of the throughput runs")
+    ap.add_argument("--n", type=int, default=2000, help="scenarios of the throughput runs (0: skip)")
     ap.add_argument("--n-large", type=int, default=10_000, help="scenarios of the wall-time run (0: skip)")
     ap.add_argument("--lead-in", type=float, default=None, help="hold before the motion [s] (default: the file's)")
     ap.add_argument("--chunk", type=int, default=25)
@@ -47,20 +75,10 @@ def main() -> None:
         spec = spec.replace(lead_in=args.lead_in)
     print(f"scenario file {args.scenarios}; hold {spec.lead_in:g} s; cases {list(spec.cases)}; "
           f"{len(spec.controllers)} controllers; chunk {args.chunk}; {os.cpu_count()} cores; "
-          f"load average {os.getloadavg()[0]:.1f} at the start")
+          f"load average {_load()} at the start")
     run_sweep(spec, 2, None, chunk=2)  # warm up: compile cache, certificate bounds
-    r1, w1 = rate(spec, args.n, args.chunk, workers=1)
-    print(f"local, 1 worker:   {r1:8.2f} scenarios/s  (N = {args.n}: {w1:.1f} s)")
-    r2, w2 = rate(spec, args.n, args.chunk, workers=2)
-    print(f"local, 2 workers:  {r2:8.2f} scenarios/s  (N = {args.n}: {w2:.1f} s)")
-    print(f"  speed-up 1 -> 2 workers: {r2 / r1:.2f}x (goal >= 1.8x): {verdict(r2 / r1, 1.8)}")
-    import distributed
-
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", processes=True,
-                                  dashboard_address=None, silence_logs=40) as cluster:
-        rc, wc = rate(spec, args.n, args.chunk, scheduler=cluster.scheduler_address)
-    print(f"LocalCluster, 2 workers: {rc:8.2f} scenarios/s  (N = {args.n}: {wc:.1f} s)")
-    print(f"  cluster / local (2 workers): {rc / r2:.2f} (goal >= 0.8): {verdict(rc / r2, 0.8)}")
+    if args.n:
+        throughput(spec, args.n, args.chunk)
     if args.n_large:
         t0 = time.perf_counter()
         res = run_sweep(spec, args.n_large, None, chunk=args.chunk, workers=2)
@@ -76,7 +94,7 @@ def main() -> None:
 
             with open(args.summary, "w") as fh:
                 json.dump(to_jsonable(a.as_dict()), fh, indent=1)
-    print(f"load average {os.getloadavg()[0]:.1f} at the end")
+    print(f"load average {_load()} at the end")
 
 
 if __name__ == "__main__":

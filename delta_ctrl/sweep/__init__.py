@@ -8,10 +8,24 @@
 - :mod:`.plots`: the figures.
 """
 
-from .analysis import SweepAnalysis, analyse
+from typing import TYPE_CHECKING, Any
+
 from .runner import DEFAULT_CHUNK, ChunkTask, SweepRun, evaluate_chunk, run_sweep
 from .scenarios import SWEEP_DEFAULT_FILE, Distribution, SweepSpec, load_scenarios, sweep_file
 from .storage import SweepStore
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .analysis import SweepAnalysis, analyse
+
+
+def __getattr__(name: str) -> Any:
+    """The analysis on first use: it imports scipy.stats (~1 s), which a sweep's worker
+    processes (they import :mod:`.runner`, hence this package) never need."""
+    if name in ("SweepAnalysis", "analyse"):
+        from . import analysis
+
+        return getattr(analysis, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 __all__ = [
     "DEFAULT_CHUNK",

@@ -27,12 +27,19 @@ from _common import verdict
 from delta_ctrl.sweep import SWEEP_DEFAULT_FILE, analyse, load_scenarios, run_sweep
 
 
-def rate(spec, n: int, chunk: int, **kw) -> tuple[float, float]:
+def rate(spec, n: int, chunk: int, **kw) -> tuple[float, float, float]:
+    """Scenarios per second over the wall time (starting the workers included), the wall
+    time, and the rate once every worker has delivered its first chunk (start-up excluded)."""
+    stamps: list[tuple[float, int]] = []
     t0 = time.perf_counter()
-    res = run_sweep(spec, n, None, chunk=chunk, **kw)
+    res = run_sweep(spec, n, None, chunk=chunk, progress=lambda done, total, r: stamps.append((time.perf_counter(), done)),
+                    **kw)
     wall = time.perf_counter() - t0  # includes starting the workers
     assert res.scenarios_done == n
-    return n / wall, wall
+    k = min(int(kw.get("workers", 2)), len(stamps)) - 1  # the k-th result: every worker has started
+    (ta, da), (tb, db) = stamps[k], stamps[-1]
+    steady = (db - da) / (tb - ta) if tb > ta else float("nan")
+    return n / wall, wall, steady
 
 
 def _load() -> str:
@@ -43,20 +50,24 @@ def _load() -> str:
 def throughput(spec, n: int, chunk: int) -> None:
     """Scenarios per second on 1 and 2 local workers and on a LocalCluster of 2, with the goals' verdicts.
 
-    Each wall time includes starting the workers (a sweep's real cost); the cluster is
-    started before its clock starts (an existing cluster, as ``--scheduler`` assumes)."""
-    r1, w1 = rate(spec, n, chunk, workers=1)
-    print(f"local, 1 worker:   {r1:8.2f} scenarios/s  (N = {n}: {w1:.1f} s)")
-    r2, w2 = rate(spec, n, chunk, workers=2)
-    print(f"local, 2 workers:  {r2:8.2f} scenarios/s  (N = {n}: {w2:.1f} s)")
-    print(f"  speed-up 1 -> 2 workers: {r2 / r1:.2f}x (goal >= 1.8x): {verdict(r2 / r1, 1.8)}")
+    Each wall time includes starting the workers (a sweep's real cost; the verdicts are on
+    it); the cluster is started before its clock starts (an existing cluster, as
+    ``--scheduler`` assumes). "Once started" is the rate after every worker's first chunk:
+    how the computation itself scales, without the workers' imports and first builds."""
+    r1, w1, s1 = rate(spec, n, chunk, workers=1)
+    print(f"local, 1 worker:   {r1:8.2f} scenarios/s  (N = {n}: {w1:.1f} s; once started {s1:.2f}/s)")
+    r2, w2, s2 = rate(spec, n, chunk, workers=2)
+    print(f"local, 2 workers:  {r2:8.2f} scenarios/s  (N = {n}: {w2:.1f} s; once started {s2:.2f}/s)")
+    print(f"  speed-up 1 -> 2 workers: {r2 / r1:.2f}x (goal >= 1.8x): {verdict(r2 / r1, 1.8)}; "
+          f"once started {s2 / s1:.2f}x")
     import distributed
 
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", processes=True,
                                   dashboard_address=None, silence_logs=40) as cluster:
-        rc, wc = rate(spec, n, chunk, scheduler=cluster.scheduler_address)
-    print(f"LocalCluster, 2 workers: {rc:8.2f} scenarios/s  (N = {n}: {wc:.1f} s)")
-    print(f"  cluster / local (2 workers): {rc / r2:.2f} (goal >= 0.8): {verdict(rc / r2, 0.8)}")
+        rc, wc, sc = rate(spec, n, chunk, scheduler=cluster.scheduler_address)
+    print(f"LocalCluster, 2 workers: {rc:8.2f} scenarios/s  (N = {n}: {wc:.1f} s; once started {sc:.2f}/s)")
+    print(f"  cluster / local (2 workers): {rc / r2:.2f} (goal >= 0.8): {verdict(rc / r2, 0.8)}; "
+          f"once started {sc / s2:.2f}")
     print(f"load average {_load()} after the throughput runs")
 
 

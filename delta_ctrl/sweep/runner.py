@@ -151,11 +151,23 @@ def _context(spec: SweepSpec, robot: DeltaParams) -> _Context:
 _T_RE = re.compile(r"at t = (-?[0-9.]+(?:e[-+]?\d+)?) s")
 
 
+#: Runs per call of the simulator: a call's arrays (states, torques, positions, conditioning
+#: of every sample of every run, ~0.2 MB per run of 4000 samples) stay a few MB, reused
+#: from call to call rather than a fresh allocation of every page per chunk.
+BATCH_RUNS = 16
+
+
 def _run_isolating(sim: Any, ref: Any, gains: list, specs: list, offsets: list, plants: list,
                    starts: list | None = None) -> list[Any]:
-    """``sim.run_many`` on the runs (from the loop states ``starts``, if given); a diverging
-    batch is bisected until each diverging run is alone, and comes back as its
-    :class:`SimulationError` (the others as results)."""
+    """``sim.run_many`` on the runs (from the loop states ``starts``, if given), in batches of
+    at most :data:`BATCH_RUNS`; a diverging batch is bisected until each diverging run is
+    alone, and comes back as its :class:`SimulationError` (the others as results)."""
+    if len(specs) > BATCH_RUNS:
+        out: list[Any] = []
+        for a in range(0, len(specs), BATCH_RUNS):
+            sl = slice(a, a + BATCH_RUNS)
+            out += _run_isolating(sim, ref, gains[sl], specs[sl], offsets[sl], plants[sl], starts and starts[sl])
+        return out
     try:
         return sim.run_many(ref, gains, specs, encoder_offsets=offsets, plants=plants, initial_states=starts)
     except SimulationError as exc:

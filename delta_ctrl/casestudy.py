@@ -109,6 +109,28 @@ class StudySettings:
         """
         return dataclasses.replace(self, **changes)
 
+    def rows(self) -> list[tuple[str, str, str]]:
+        """Each setting in words: (what it is, its value, the field's name).
+
+        Returns
+        -------
+        list of (str, str, str)
+        """
+        def count(n: int) -> str:
+            k = round(math.log10(n)) if n > 0 else 0
+            return f"10^{k}" if n >= 1000 and 10**k == n else (f"2^{n.bit_length() - 1}" if n >= 1024 and n & (n - 1) == 0
+                                                            else str(n))
+
+        return [("Sobol samples per bound", count(self.samples), "samples"),
+                ("encoder realisations per controller (comparison)", str(self.ensemble), "ensemble"),
+                ("Sobol samples of each l_d(V_m) of the margin curve", count(self.envelope_samples),
+                 "envelope_samples"),
+                ("points of the margin curve", str(self.margin_points), "margin_points"),
+                ("relative margin of the synthesised gains", f"{100 * self.synthesis_margin:g} %", "synthesis_margin"),
+                ("encoder realisations per reading (sensitivity)", str(self.sensitivity_ensemble),
+                 "sensitivity_ensemble"),
+                ("reduced settings (--quick)", "yes" if self.quick else "no", "quick")]
+
     def as_dict(self) -> dict[str, Any]:
         """The settings as a plain dict.
 
@@ -199,7 +221,7 @@ class CaseStudy:
         done = _stage(tm, say, f"case {case}: trajectories ({', '.join(TIME_LAWS)})")
         trajs = {law: case_trajectory(case, law, model=model) for law in TIME_LAWS}
         done()
-        done = _stage(tm, say, f"case {case}: bounds ({cfg.samples:.0e} samples each), certificate, envelope")
+        done = _stage(tm, say, f"case {case}: bounds ({cfg.rows()[0][1]} samples each), certificate, envelope")
         tr = trajs["paper"]
         cert = certify_trajectory(model, gains, qd_d=tr.qd, qdd_d=tr.qdd, t=tr.t, samples=cfg.samples, case=case,
                                   trajectory=tr.summary(case), synthesize_margin=cfg.synthesis_margin,
@@ -230,7 +252,8 @@ class CaseStudy:
             ``improvement`` (NPD-SMC over each other law: paired mean and 95 % half-width
             [%], the paper's quoted), ``ratio_to_paper`` per law; ``torque`` (RMS and peak
             [N m]) and ``chattering`` [N m/step] per law; ``synthesised`` (H, K_pmin,
-            K_dmin), ``synthesis_status``, ``h_over_torque_limit``; ``accel_scale`` (the
+            K_dmin), ``synthesis_status`` (a key) and ``synthesis_headline`` (in words),
+            ``h_over_torque_limit``; ``accel_scale`` (the
             largest scaling of the accelerations that certifies the given gains, 0 when
             none) and ``h_needed`` (the smallest H meeting (15) with no margin) [N m].
         """
@@ -260,6 +283,7 @@ class CaseStudy:
             "chattering": {law: s["chattering"] for law, s in st.items()},
             "synthesised": dict(syn.values) if syn is not None else None,
             "synthesis_status": syn.status if syn is not None else "not computed",
+            "synthesis_headline": syn.headline if syn is not None else "not computed",
             "synthesised_certified": self.synthesised.certified if self.synthesised is not None else False,
             "h_over_torque_limit": (syn.values["h"] > self.torque_limit) if syn is not None else None,
             "torque_limit": self.torque_limit,
@@ -288,6 +312,9 @@ class DesignStudy:
     engine: BoundsEngine
     timings: dict[str, float] = field(default_factory=dict)
     """Wall time of each stage [s] (the report adds its own sections')."""
+    results: dict[Any, Any] = field(default_factory=dict, repr=False, compare=False)
+    """Results computed from the study by other modules, kept so that each is computed once
+    (e.g. the verified tuned gains, read by the summary and by the tuning section)."""
 
     @classmethod
     def compute(

@@ -48,6 +48,7 @@ from .plant import PLANT_PRESETS, PlantSpec, load_plant, plant_file
 from .trajectory import TIME_LAWS
 from .trajectory import Trajectory, case_file, case_trajectory
 from .workspace import Workspace
+from .config import Record
 
 __all__ = ["CASES", "StudySettings", "CaseStudy", "DesignStudy"]
 
@@ -56,7 +57,7 @@ CASES: tuple[int, ...] = (1, 2)
 
 
 @dataclass(frozen=True)
-class StudySettings:
+class StudySettings(Record):
     """How much computing a study does (the report's defaults; :meth:`quick_settings` for tests)."""
 
     samples: int = 10**6
@@ -91,23 +92,10 @@ class StudySettings:
         Returns
         -------
         StudySettings
+            The reduced settings.
         """
         return cls(samples=10**4, ensemble=2, envelope_samples=2**10, margin_points=5, sensitivity_ensemble=2,
                    quick=True)
-
-    def replace(self, **changes: Any) -> "StudySettings":
-        """A copy with some settings changed (validated again).
-
-        Parameters
-        ----------
-        **changes : Any
-            Fields and their new values.
-
-        Returns
-        -------
-        StudySettings
-        """
-        return dataclasses.replace(self, **changes)
 
     def rows(self) -> list[tuple[str, str, str]]:
         """Each setting in words: (what it is, its value, the field's name).
@@ -115,6 +103,7 @@ class StudySettings:
         Returns
         -------
         list of (str, str, str)
+            One triple per field, in declaration order; counts as ``10^k`` or ``2^k`` where exact.
         """
         def count(n: int) -> str:
             k = round(math.log10(n)) if n > 0 else 0
@@ -130,15 +119,6 @@ class StudySettings:
                 ("encoder realisations per reading (sensitivity)", str(self.sensitivity_ensemble),
                  "sensitivity_ensemble"),
                 ("reduced settings (--quick)", "yes" if self.quick else "no", "quick")]
-
-    def as_dict(self) -> dict[str, Any]:
-        """The settings as a plain dict.
-
-        Returns
-        -------
-        dict[str, Any]
-        """
-        return dataclasses.asdict(self)
 
 
 def _stage(timings: dict[str, float], say: Callable[[str], None], name: str) -> Callable[[], None]:
@@ -204,6 +184,7 @@ class CaseStudy:
         Returns
         -------
         CaseStudy
+            The case's trajectory, certificate, comparison and runs.
 
         Raises
         ------
@@ -350,6 +331,7 @@ class DesignStudy:
         Returns
         -------
         DesignStudy
+            The inputs, the engine and both cases' studies.
 
         Raises
         ------
@@ -385,6 +367,7 @@ class DesignStudy:
         Returns
         -------
         dict[str, Path]
+            Role (``"robot"``, ``"gains"``, ``"plant (lab)"``, ``"mismatch"``, ``"case 1"``, ...) to the file.
         """
         return {"robot": self.robot_file, "gains": self.gains_file, f"plant ({self.plant.name})": self.plant_file,
                 "mismatch": self.mismatch_file, **{f"case {c}": case_file(c) for c in self.cases}}

@@ -46,7 +46,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .config import check_finite, check_number_fields, check_positive, check_range, error_prefix, from_mapping, read_toml
+from .config import Record, check_finite, check_number_fields, check_positive, check_range, error_prefix, from_mapping, read_toml
 from .errors import ConfigError
 from .model import DeltaModel
 
@@ -118,6 +118,7 @@ class CylinderRegion:
         Returns
         -------
         ndarray
+            Shape (N, 3): plate positions [m] in the cylinder.
         """
         r = self.radius * np.sqrt(u[:, 0])
         th = 2.0 * math.pi * u[:, 1]
@@ -130,6 +131,7 @@ class CylinderRegion:
         Returns
         -------
         tuple[list[float], list[float]]
+            Lower and upper bounds of x, y, z [m] (the cylinder's bounding box).
         """
         R = self.radius
         return [-R, -R, self.z_min], [R, R, self.z_max]
@@ -140,10 +142,12 @@ class CylinderRegion:
         Parameters
         ----------
         p : casadi.SX
+            The plate position [m], a 3-vector symbol.
 
         Returns
         -------
         tuple[list[casadi.SX], list[float], list[float]]
+            The expressions g and their lower and upper bounds [m^2].
         """
         return [p[0] ** 2 + p[1] ** 2], [0.0], [self.radius**2]
 
@@ -153,10 +157,12 @@ class CylinderRegion:
         Parameters
         ----------
         p : ndarray
+            A plate position [m], shape (3,).
 
         Returns
         -------
         ndarray
+            Shape (3,): radius clipped to R, z clipped to [z_min, z_max].
         """
         out = np.array(p, dtype=float)
         rho = math.hypot(out[0], out[1])
@@ -171,6 +177,7 @@ class CylinderRegion:
         Returns
         -------
         str
+            E.g. "cylinder r <= 0.15 m, z in [-0.47, -0.33] m".
         """
         return f"cylinder r <= {self.radius:g} m, z in [{self.z_min:g}, {self.z_max:g}] m"
 
@@ -221,6 +228,7 @@ class BoxRegion:
         Returns
         -------
         ndarray
+            Shape (N, 3): points of the box, in its unit ([m], or [rad] for joint boxes).
         """
         return self.lower + (self.upper - self.lower) * u[:, :3]
 
@@ -230,6 +238,7 @@ class BoxRegion:
         Returns
         -------
         tuple[list[float], list[float]]
+            The box's lower and upper corners.
         """
         return list(self.lower), list(self.upper)
 
@@ -239,10 +248,12 @@ class BoxRegion:
         Parameters
         ----------
         p : casadi.SX
+            The point, a 3-vector symbol.
 
         Returns
         -------
         tuple[list[casadi.SX], list[float], list[float]]
+            Empty lists: the box bounds are all.
         """
         return [], [], []
 
@@ -252,10 +263,12 @@ class BoxRegion:
         Parameters
         ----------
         p : ndarray
+            A point, shape (3,).
 
         Returns
         -------
         ndarray
+            Shape (3,): p clipped to the box.
         """
         return np.clip(np.asarray(p, dtype=float), self.lower, self.upper)
 
@@ -265,6 +278,7 @@ class BoxRegion:
         Returns
         -------
         str
+            E.g. ``"box x in [-0.1, 0.1], y in [...], z in [...] m"``.
         """
         return (f"box x in [{self.x_min:g}, {self.x_max:g}], y in [{self.y_min:g}, {self.y_max:g}], "
                 f"z in [{self.z_min:g}, {self.z_max:g}] m")
@@ -304,6 +318,7 @@ class JointBoxRegion(BoxRegion):
         Returns
         -------
         str
+            The lower and upper joint angles [rad].
         """
         return ("joint box q in [" + ", ".join(f"{v:g}" for v in self.q_min) + "] .. ["
                 + ", ".join(f"{v:g}" for v in self.q_max) + "] rad")
@@ -315,7 +330,7 @@ _KINDS: dict[str, type] = {"cylinder": CylinderRegion, "box": BoxRegion, "joint_
 
 
 @dataclass(frozen=True)
-class SpeedBound:
+class SpeedBound(Record):
     """The joint speed bound V_m of Assumption 1, eq. (7), and where it came from."""
 
     value: float
@@ -329,18 +344,9 @@ class SpeedBound:
     safety_factor: float | None = None
     """The factor applied to the peak."""
 
-    def as_dict(self) -> dict[str, Any]:
-        """Plain dict for JSON.
-
-        Returns
-        -------
-        dict[str, Any]
-        """
-        return dataclasses.asdict(self)
-
 
 @dataclass(frozen=True)
-class Workspace:
+class Workspace(Record):
     """A region of configurations and the rule giving the joint speed bound V_m.
 
     Parameters
@@ -373,6 +379,7 @@ class Workspace:
         Returns
         -------
         Workspace
+            The cylinder of docs/conventions.md, V_m from the trajectory with the default safety factor.
         """
         return cls()
 
@@ -381,20 +388,6 @@ class Workspace:
         """``"cartesian"`` (points are plate positions x) or ``"joint"`` (joint angles q)."""
         return self.region.space
 
-    def replace(self, **changes: Any) -> "Workspace":
-        """A copy with some fields changed (validated again).
-
-        Parameters
-        ----------
-        **changes : Any
-            Fields and their new values.
-
-        Returns
-        -------
-        Workspace
-        """
-        return dataclasses.replace(self, **changes)
-
     # ---------------------------------------------------------------- points
     def from_unit(self, u: ArrayLike) -> NDArray[np.float64]:
         """Map rows of the unit cube (N, >= 3; the first three columns are used) to points.
@@ -402,10 +395,12 @@ class Workspace:
         Parameters
         ----------
         u : array_like
+            Rows in [0, 1), shape (N, >= 3).
 
         Returns
         -------
         ndarray
+            Shape (N, 3): plate positions [m] or joint angles [rad], by the region.
         """
         ua = np.atleast_2d(np.asarray(u, dtype=float))
         return self.region.from_unit(ua[:, :3])
@@ -416,6 +411,7 @@ class Workspace:
         Parameters
         ----------
         n : int
+            Number of points, >= 1.
         seed : int, optional
             Seed of the random (or scrambled Sobol) draws.
 
@@ -434,10 +430,12 @@ class Workspace:
         model : DeltaModel
             The robot's model.
         points : array_like
+            Shape (N, 3): plate positions [m] or, for a joint-space region, joint angles [rad].
 
         Returns
         -------
         ndarray
+            Shape (N, 3) [rad].
 
         Raises
         ------
@@ -458,10 +456,12 @@ class Workspace:
         model : DeltaModel
             The robot's model.
         p : casadi.SX
+            The decision variable: plate position [m] or joint angles [rad].
 
         Returns
         -------
         casadi.SX
+            The joint angles [rad] (inverse kinematics, or p itself in joint space).
         """
         return model.functions.ik(p) if self.space == "cartesian" else p
 
@@ -471,11 +471,14 @@ class Workspace:
         Parameters
         ----------
         p : array_like
+            A point, 3 entries ([m], or [rad] in joint space).
         atol : float, optional
+            Tolerance in the point's unit.
 
         Returns
         -------
         bool
+            True inside the region or on its boundary.
         """
         pa = np.asarray(p, dtype=float)
         return bool(np.linalg.norm(self.region.project(pa) - pa) <= atol)
@@ -522,6 +525,7 @@ class Workspace:
         Returns
         -------
         str
+            The region and how V_m is obtained.
         """
         vm = (f"V_m = {self.joint_speed_bound:g} rad/s (given)" if self.joint_speed_bound is not None
               else f"V_m = {self.speed_safety_factor:g} x peak ||qd_d|| of the trajectory")
@@ -533,6 +537,7 @@ class Workspace:
         Returns
         -------
         dict[str, Any]
+            Region kind and sizes, speed bound and safety factor, as a workspace file holds them.
         """
         reg = {"kind": self.region.kind}
         if isinstance(self.region, JointBoxRegion):
@@ -550,10 +555,12 @@ def load_workspace(path: str | Path) -> Workspace:
     Parameters
     ----------
     path : str | Path
+        The workspace file (TOML).
 
     Returns
     -------
     Workspace
+        The validated workspace.
 
     Raises
     ------
@@ -594,13 +601,16 @@ def sobol(dim: int, n: int, *, seed: int = 0) -> NDArray[np.float64]:
     Parameters
     ----------
     dim : int
+        Dimension of the unit cube.
     n : int
+        Number of points, >= 1.
     seed : int, optional
         Seed of the random (or scrambled Sobol) draws.
 
     Returns
     -------
     ndarray
+        Shape (n, dim), in [0, 1).
     """
     return np.vstack(list(sobol_chunks(dim, n, n, seed=seed)))
 
@@ -611,14 +621,18 @@ def sobol_chunks(dim: int, n: int, chunk: int, *, seed: int = 0) -> Iterator[NDA
     Parameters
     ----------
     dim : int
+        Dimension of the unit cube.
     n : int
+        Total number of points, >= 1.
     chunk : int
+        Rows per chunk (the last one may be shorter).
     seed : int, optional
         Seed of the random (or scrambled Sobol) draws.
 
     Returns
     -------
     Iterator[ndarray]
+        Arrays of shape (<= chunk, dim) in [0, 1), together the same points as :func:`sobol`.
 
     Raises
     ------

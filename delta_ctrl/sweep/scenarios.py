@@ -51,7 +51,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.special import ndtr, ndtri
 
-from ..config import read_toml
+from ..config import Record, read_toml
 from ..controllers import CONTROL_LAWS, DEFAULT_BOUNDARY_LAYER, SWITCHES
 from ..errors import ConfigError
 from ..gains import PAPER_GAINS_FILE, Gains, load_gains
@@ -112,10 +112,12 @@ def sweep_file(name: str) -> Path:
     Parameters
     ----------
     name : str
+        The file's name part, e.g. ``"default"``.
 
     Returns
     -------
     Path
+        The file inside the package.
     """
     return Path(str(resources.files("delta_ctrl") / "configs" / f"sweep_{name}.toml"))
 
@@ -165,13 +167,14 @@ class Distribution:
         Returns
         -------
         dict[str, Any]
+            The kind and its parameters (``low``/``high``, ``mean``/``std``, ``values``, ...).
         """
         keys = {"uniform": ("low", "high"), "normal": ("mean", "std"), "fixed": ("value",)}[self.kind]
         return {"distribution": self.kind, **dict(zip(keys, (self.a, self.b)))}
 
 
 @dataclass(frozen=True)
-class SweepSpec:
+class SweepSpec(Record):
     """A robustness sweep: the nominal set-up and a distribution per uncertain parameter.
 
     Build it with :func:`load_scenarios`; :meth:`sample` draws scenarios.
@@ -215,6 +218,7 @@ class SweepSpec:
         Returns
         -------
         str
+            16 hexadecimal digits: the start of the SHA-256 of :meth:`as_dict` as sorted JSON.
         """
         return hashlib.sha256(json.dumps(self.as_dict(), sort_keys=True).encode()).hexdigest()[:16]
 
@@ -224,6 +228,7 @@ class SweepSpec:
         Returns
         -------
         dict[str, Any]
+            Settings and every parameter's distribution.
         """
         return {
             "seed": self.seed, "controllers": list(self.controllers), "cases": list(self.cases),
@@ -233,26 +238,13 @@ class SweepSpec:
             "parameters": {k: d.as_dict() for k, d in self.parameters.items()},
         }
 
-    def replace(self, **changes: Any) -> "SweepSpec":
-        """A copy with some fields changed (e.g. ``lead_in`` for the hold study).
-
-        Parameters
-        ----------
-        **changes : Any
-            Fields and their new values.
-
-        Returns
-        -------
-        SweepSpec
-        """
-        return dataclasses.replace(self, **changes)
-
     def columns(self) -> tuple[str, ...]:
         """The names of a scenario's recorded parameters (the columns of :meth:`sample`).
 
         Returns
         -------
         tuple[str, ...]
+            Column names, in a fixed order.
         """
         return (("scenario",) + tuple(p for p in PARAMETERS if p != "gain_error") + tuple(f"gain_error_{g}" for g in GAIN_NAMES)
                 + ("encoder_offset_1", "encoder_offset_2", "encoder_offset_3"))
@@ -296,10 +288,12 @@ class SweepSpec:
         Parameters
         ----------
         row : Mapping[str, Any]
+            Column name to the scenario's value.
 
         Returns
         -------
         PlantSpec
+            The spec's plant with the scenario's parameters applied.
         """
         changes = {k: float(row[k]) for k in PARAMETERS if k != "gain_error"}
         return dataclasses.replace(self.plant, **changes)
@@ -310,10 +304,12 @@ class SweepSpec:
         Parameters
         ----------
         row : Mapping[str, Any]
+            Column name to the scenario's value.
 
         Returns
         -------
         Gains
+            The perturbed gains (validated).
 
         Raises
         ------
@@ -412,6 +408,7 @@ def load_scenarios(path: str | Path) -> SweepSpec:
     Returns
     -------
     SweepSpec
+        The validated specification.
 
     Raises
     ------

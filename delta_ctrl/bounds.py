@@ -43,6 +43,15 @@ become smooth objectives through unit vectors: ``lambda_max(M) = max_{|w|<=1} w^
 ``||A||_2^2 = max_{|w|<=1} |A w|^2``, ``lambda_min(M) = min_{|w|=1} w^T M w``. Each optimum
 is projected into the feasible set and evaluated again exactly; it replaces the best
 sample only if it is better. The reported point reproduces the reported value.
+
+Code layout (as toppra's constraint classes): each sampled bound is a small stateless
+class, a :class:`SampledBound` (:class:`Beta1`, :class:`Beta2`, :class:`CoriolisGain` for
+K_c, :class:`GravityBound` for K_G, :class:`CoriolisSpeedBound` for mu,
+:class:`DisturbanceBound` for l_d, in :data:`SAMPLED_BOUNDS`), holding what is particular
+to it: its state blocks and unit-cube columns, the decoding of samples, the exact batched
+evaluation, the refinement objective (built on a :class:`RefinementNLP`), the auxiliary
+start and the projection. :class:`BoundsEngine` runs the same sampling and refinement for
+all and holds the caches. A new bound is one more class and one more entry there.
 """
 
 from __future__ import annotations

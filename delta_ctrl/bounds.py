@@ -645,8 +645,11 @@ class SampledBound:
 class MassEigenvalueBound(SampledBound):
     """beta1 / beta2 of property P1, eq. (4): the extreme eigenvalues of M(q) [kg m^2].
 
-    Refined as ``min / max_{|u| = 1} u^T M u``; one evaluation of M's eigenvalues per batch
-    serves both (``shared["M_eig"]``).
+    The methods documented on :class:`SampledBound`, for this bound: no blocks besides
+    ``p``; :meth:`evaluate` gives lambda_min or lambda_max of M(q) [kg m^2], one evaluation
+    of M's eigenvalues per batch serving both (``shared["M_eig"]``); the objective is the
+    Rayleigh quotient ``u^T M(q) u`` over the unit sphere of ``u`` (not squared: its
+    :meth:`objective_scale` is the value itself), started from M's extreme eigenvector.
     """
 
     #: 0 for lambda_min (beta1), 1 for lambda_max (beta2).
@@ -654,24 +657,6 @@ class MassEigenvalueBound(SampledBound):
 
     def evaluate(self, engine: BoundsEngine, state: State, Q: NDArray[np.float64],
                  shared: dict[str, Any] | None) -> NDArray[np.float64]:
-        """lambda_min or lambda_max of M(q) [kg m^2] at each point.
-
-        Parameters
-        ----------
-        engine : BoundsEngine
-            The engine (model).
-        state : dict of ndarray
-            ``p`` (unused: Q is given).
-        Q : ndarray, shape (N, 3)
-            Joint angles [rad].
-        shared : dict, optional
-            Holds ``M_eig``, the (lambda_min, lambda_max) pair of the batch, computed once.
-
-        Returns
-        -------
-        ndarray, shape (N,)
-            The eigenvalue [kg m^2].
-        """
         eig = None if shared is None else shared.get("M_eig")
         if eig is None:
             eig = _sym3_extreme_eigenvalues(engine.model.batch("mass_matrix", Q, check=False))
@@ -680,56 +665,14 @@ class MassEigenvalueBound(SampledBound):
         return eig[self.which]
 
     def objective(self, engine: BoundsEngine, nlp: RefinementNLP) -> ca.SX:
-        """``u^T M(q) u`` over the unit sphere of ``u``.
-
-        Parameters
-        ----------
-        engine : BoundsEngine
-            The engine (unused: the model's functions are in ``nlp``).
-        nlp : RefinementNLP
-            The NLP under construction.
-
-        Returns
-        -------
-        casadi.SX
-            The Rayleigh quotient [kg m^2] (not squared).
-        """
         u = nlp.add("u", 3, -1.0, 1.0)
         nlp.norm_le(u, 1.0, equal=True)
         return ca.dot(u, nlp.functions.mass_matrix(nlp.q) @ u)
 
     def objective_scale(self, start_value: float) -> float:
-        """The objective at the start: the eigenvalue itself (the Rayleigh quotient is not squared).
-
-        Parameters
-        ----------
-        start_value : float
-            The eigenvalue at the start [kg m^2].
-
-        Returns
-        -------
-        float
-            ``start_value``.
-        """
         return start_value
 
     def aux_start(self, engine: BoundsEngine, state: State, Q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """The eigenvector of M at the start for the extreme eigenvalue.
-
-        Parameters
-        ----------
-        engine : BoundsEngine
-            The engine (model).
-        state : dict of ndarray
-            The start (unused: Q is given).
-        Q : ndarray, shape (1, 3)
-            Its joint angles [rad].
-
-        Returns
-        -------
-        ndarray, shape (3,)
-            The unit eigenvector.
-        """
         _, vec = np.linalg.eigh(engine.model.batch("mass_matrix", Q, check=False)[0])
         return vec[:, 0 if self.which == 0 else -1]
 
@@ -750,54 +693,28 @@ class Beta2(MassEigenvalueBound):
 
 
 class GravityBound(SampledBound):
-    """K_G = max_q ||G(q)|| [N m], eq. (5)."""
+    """K_G = max_q ||G(q)|| [N m], eq. (5).
+
+    No blocks besides ``p``; :meth:`evaluate` gives ``||G(q)||`` [N m]; the objective is
+    ``||G(q)||^2``.
+    """
 
     name = "K_G"
 
     def evaluate(self, engine: BoundsEngine, state: State, Q: NDArray[np.float64],
                  shared: dict[str, Any] | None) -> NDArray[np.float64]:
-        """||G(q)|| [N m] at each point.
-
-        Parameters
-        ----------
-        engine : BoundsEngine
-            The engine (model).
-        state : dict of ndarray
-            ``p`` (unused: Q is given).
-        Q : ndarray, shape (N, 3)
-            Joint angles [rad].
-        shared : dict, optional
-            Unused.
-
-        Returns
-        -------
-        ndarray, shape (N,)
-            The Euclidean norm of the gravity torque [N m].
-        """
         return np.linalg.norm(engine.model.batch("gravity", Q, check=False), axis=1)
 
     def objective(self, engine: BoundsEngine, nlp: RefinementNLP) -> ca.SX:
-        """``||G(q)||^2``.
-
-        Parameters
-        ----------
-        engine : BoundsEngine
-            The engine (unused).
-        nlp : RefinementNLP
-            The NLP under construction.
-
-        Returns
-        -------
-        casadi.SX
-            The squared norm [N^2 m^2].
-        """
         return ca.sumsqr(nlp.functions.gravity(nlp.q))
 
 
 class CoriolisBound(SampledBound):
     """``max ||C(q, v)||_2`` over a sphere of speeds v: K_c (unit v) and mu (||v|| = V_m).
 
-    Refined as ``max_{|u| = 1} |C(q, v) u|^2`` with v on its sphere.
+    One speed block (``v`` or ``qd``), decoded on the bound's sphere; the objective is
+    ``|C(q, v) u|^2`` with v on its sphere and ``u`` on the unit sphere, started from the
+    leading right singular vector of C(q, v).
     """
 
     def _speeds(self, U: NDArray[np.float64], V_m: float) -> NDArray[np.float64]:
@@ -807,41 +724,11 @@ class CoriolisBound(SampledBound):
         raise NotImplementedError
 
     def decode(self, engine: BoundsEngine, U: NDArray[np.float64], V_m: float) -> State:
-        """Workspace points and speeds on the bound's sphere.
-
-        Parameters
-        ----------
-        engine : BoundsEngine
-            The engine (workspace).
-        U : ndarray, shape (N, >= dims)
-            Unit-cube rows.
-        V_m : float
-            The joint speed bound [rad/s].
-
-        Returns
-        -------
-        dict of ndarray
-            ``p`` (N, 3) and the speed block (N, 3) [rad/s].
-        """
         st = super().decode(engine, U, V_m)
         st[self.blocks[0]] = self._speeds(U, V_m)
         return st
 
     def objective(self, engine: BoundsEngine, nlp: RefinementNLP) -> ca.SX:
-        """``|C(q, v) u|^2`` with v on its sphere and u on the unit sphere.
-
-        Parameters
-        ----------
-        engine : BoundsEngine
-            The engine (unused).
-        nlp : RefinementNLP
-            The NLP under construction.
-
-        Returns
-        -------
-        casadi.SX
-            The squared norm [N^2 m^2 s^2/rad^2 for unit v; N^2 m^2 for mu].
-        """
         vel = nlp.add(self.blocks[0], 3, -ca.inf, ca.inf)
         u = nlp.add("u", 3, -1.0, 1.0)
         nlp.norm_le(vel, self._radius2(nlp.V), equal=True)
@@ -849,28 +736,16 @@ class CoriolisBound(SampledBound):
         return ca.sumsqr(nlp.functions.coriolis_matrix(nlp.q, vel) @ u)
 
     def aux_start(self, engine: BoundsEngine, state: State, Q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """The leading right singular vector of C(q, v) at the start.
-
-        Parameters
-        ----------
-        engine : BoundsEngine
-            The engine (model).
-        state : dict of ndarray
-            The start, with its speed block.
-        Q : ndarray, shape (1, 3)
-            Its joint angles [rad].
-
-        Returns
-        -------
-        ndarray, shape (3,)
-            The unit singular vector.
-        """
         C = engine.model.batch("coriolis_matrix", Q, state[self.blocks[0]], check=False)[0]
         return np.linalg.svd(C)[2][0]
 
 
 class CoriolisGain(CoriolisBound):
-    """K_c = max ||C(q, qd)||_2 / ||qd|| [kg m^2], property P2, eq. (5): unit speed directions."""
+    """K_c = max ||C(q, qd)||_2 / ||qd|| [kg m^2], property P2, eq. (5): unit speed directions.
+
+    Block ``v`` (unit speed directions, normalised again by :meth:`evaluate` and
+    :meth:`project`); :meth:`evaluate` gives ``||C(q, v)||_2`` [kg m^2].
+    """
 
     name = "K_c"
     blocks = ("v",)
@@ -884,44 +759,10 @@ class CoriolisGain(CoriolisBound):
 
     def evaluate(self, engine: BoundsEngine, state: State, Q: NDArray[np.float64],
                  shared: dict[str, Any] | None) -> NDArray[np.float64]:
-        """||C(q, v)||_2 for unit v (normalised here) at each point.
-
-        Parameters
-        ----------
-        engine : BoundsEngine
-            The engine (model).
-        state : dict of ndarray
-            ``v`` (N, 3) speed directions (any non-zero length).
-        Q : ndarray, shape (N, 3)
-            Joint angles [rad].
-        shared : dict, optional
-            Unused.
-
-        Returns
-        -------
-        ndarray, shape (N,)
-            The spectral norm [kg m^2].
-        """
         v = state["v"] / np.linalg.norm(state["v"], axis=1, keepdims=True)
         return _spectral_norm(engine.model.batch("coriolis_matrix", Q, v, check=False))
 
     def project(self, engine: BoundsEngine, st: State, V: float) -> State:
-        """The point into the workspace and v onto the unit sphere.
-
-        Parameters
-        ----------
-        engine : BoundsEngine
-            The engine (workspace region).
-        st : dict of ndarray
-            One point: ``p`` and ``v``, 1-d.
-        V : float
-            The joint speed bound [rad/s] (unused).
-
-        Returns
-        -------
-        dict of ndarray
-            The projected point.
-        """
         out = super().project(engine, st, V)
         n = np.linalg.norm(st["v"])
         out["v"] = st["v"] / n if n > 0 else np.array([1.0, 0.0, 0.0])
@@ -931,7 +772,9 @@ class CoriolisGain(CoriolisBound):
 class CoriolisSpeedBound(CoriolisBound):
     """mu = max ||C(q, qd)||_2 over ||qd|| <= V_m [N m], the theorem's mu: speeds on ||qd|| = V_m.
 
-    ``||C(q, s v)|| = s ||C(q, v)||``, so the maximum lies on the sphere.
+    ``||C(q, s v)|| = s ||C(q, v)||``, so the maximum lies on the sphere. Block ``qd``
+    [rad/s]; :meth:`evaluate` gives ``||C(q, qd)||_2`` [N m]; :meth:`project` clips qd into
+    the ball ``||qd|| <= V_m``.
     """
 
     name = "mu"
@@ -946,43 +789,9 @@ class CoriolisSpeedBound(CoriolisBound):
 
     def evaluate(self, engine: BoundsEngine, state: State, Q: NDArray[np.float64],
                  shared: dict[str, Any] | None) -> NDArray[np.float64]:
-        """||C(q, qd)||_2 at each point.
-
-        Parameters
-        ----------
-        engine : BoundsEngine
-            The engine (model).
-        state : dict of ndarray
-            ``qd`` (N, 3) joint speeds [rad/s].
-        Q : ndarray, shape (N, 3)
-            Joint angles [rad].
-        shared : dict, optional
-            Unused.
-
-        Returns
-        -------
-        ndarray, shape (N,)
-            The spectral norm [N m].
-        """
         return _spectral_norm(engine.model.batch("coriolis_matrix", Q, state["qd"], check=False))
 
     def project(self, engine: BoundsEngine, st: State, V: float) -> State:
-        """The point into the workspace and qd into the ball ``||qd|| <= V``.
-
-        Parameters
-        ----------
-        engine : BoundsEngine
-            The engine (workspace region).
-        st : dict of ndarray
-            One point: ``p`` and ``qd``, 1-d.
-        V : float
-            The joint speed bound [rad/s].
-
-        Returns
-        -------
-        dict of ndarray
-            The projected point.
-        """
         out = super().project(engine, st, V)
         out["qd"] = _clip_ball(st["qd"], V)
         return out
@@ -996,6 +805,10 @@ class DisturbanceBound(SampledBound):
     for sampling (anywhere in it for the refinement); ``a`` the torque (at the vertices of
     the torque box) or the acceleration (on the sphere of its bound); the Coulomb term ``c``
     at the vertices of its box; ``w`` the external disturbance on the sphere of its bound.
+    :meth:`evaluate` gives ``||d||`` [N m] through the engine's compiled disturbance
+    function; the objective is ``||d||^2`` over the speed ball, the mismatch box, the torque
+    box (or the acceleration sphere), the Coulomb box and the disturbance ball, into which
+    :meth:`project` clips each block.
     """
 
     name = "l_d"
@@ -1004,23 +817,6 @@ class DisturbanceBound(SampledBound):
     starts = _STARTS_L_D
 
     def decode(self, engine: BoundsEngine, U: NDArray[np.float64], V_m: float) -> State:
-        """Workspace points, speeds in the ball, and the mismatch, torque and disturbance variables.
-
-        Parameters
-        ----------
-        engine : BoundsEngine
-            The engine (workspace, mismatch, torque limit).
-        U : ndarray, shape (N, >= 21)
-            Unit-cube rows.
-        V_m : float
-            The joint speed bound [rad/s].
-
-        Returns
-        -------
-        dict of ndarray
-            ``p``, ``qd`` [rad/s], ``theta`` (N, 6) mismatch parameters, ``a`` [N m or
-            rad/s^2], ``c`` [N m], ``w`` [N m].
-        """
         mm = engine.mismatch
         st = super().decode(engine, U, V_m)
         st["qd"] = (V_m * np.cbrt(U[:, 3]))[:, None] * _sphere(U[:, 4:6])
@@ -1036,42 +832,10 @@ class DisturbanceBound(SampledBound):
 
     def evaluate(self, engine: BoundsEngine, state: State, Q: NDArray[np.float64],
                  shared: dict[str, Any] | None) -> NDArray[np.float64]:
-        """||d|| of eq. (3) [N m] at each point.
-
-        Parameters
-        ----------
-        engine : BoundsEngine
-            The engine (its compiled disturbance function).
-        state : dict of ndarray
-            ``qd``, ``theta``, ``a``, ``c``, ``w``, one row per point.
-        Q : ndarray, shape (N, 3)
-            Joint angles [rad].
-        shared : dict, optional
-            Unused.
-
-        Returns
-        -------
-        ndarray, shape (N,)
-            The norm of the lumped disturbance [N m].
-        """
         d = engine._disturbance(Q, state["qd"], state["theta"], state["a"], state["c"], state["w"])
         return np.linalg.norm(d, axis=1)
 
     def objective(self, engine: BoundsEngine, nlp: RefinementNLP) -> ca.SX:
-        """``||d||^2`` over the speed ball and the mismatch, torque and disturbance sets.
-
-        Parameters
-        ----------
-        engine : BoundsEngine
-            The engine (mismatch, torque limit, disturbance expression).
-        nlp : RefinementNLP
-            The NLP under construction.
-
-        Returns
-        -------
-        casadi.SX
-            The squared norm [N^2 m^2].
-        """
         mm = engine.mismatch
         qd = nlp.add("qd", 3, -ca.inf, ca.inf)
         nlp.norm_le(qd, nlp.V**2)
@@ -1089,22 +853,6 @@ class DisturbanceBound(SampledBound):
         return ca.sumsqr(engine._d_expr(nlp.q, qd, th, a, c, w))
 
     def project(self, engine: BoundsEngine, st: State, V: float) -> State:
-        """Every block into its set: qd into its ball, theta, a (torque), c into their boxes, w into its ball.
-
-        Parameters
-        ----------
-        engine : BoundsEngine
-            The engine (workspace region, mismatch, torque limit).
-        st : dict of ndarray
-            One point: ``p``, ``qd``, ``theta``, ``a``, ``c``, ``w``, 1-d.
-        V : float
-            The joint speed bound [rad/s].
-
-        Returns
-        -------
-        dict of ndarray
-            The projected point.
-        """
         mm = engine.mismatch
         out = super().project(engine, st, V)
         out["qd"] = _clip_ball(st["qd"], V)

@@ -263,6 +263,12 @@ class SimResult:
     """(N, 3) the controller's torque at t_k before the actuators' limit [N m] (equal to
     :attr:`tau` without saturation and delay); its peak against tau_max says whether the
     gains ask for more than the robot can give."""
+    end_state: NDArray[np.float64] | None = None
+    """(15,) the closed loop's whole state after the last sample: q, q dot, the previous
+    encoder reading, the velocity estimate and the torque computed at the last sample (applied
+    next, with a one-sample delay). A run of the next samples started from it
+    (``Simulator.run_many(..., initial_states=[r.end_state])``) continues this run exactly:
+    the same compiled step on the same numbers, bit for bit."""
 
     @property
     def errors(self) -> NDArray[np.float64]:
@@ -291,7 +297,8 @@ class SimResult:
         cut = {name: getattr(self, name)[k:] for name in ("t", "q", "qd", "tau", "x", "x_des", "q_des")}
         return SimResult(**cut, controller=self.controller, plant=self.plant, gains=self.gains,
                          info={**self.info, "from": float(t0)},
-                         tau_command=None if self.tau_command is None else self.tau_command[k:])
+                         tau_command=None if self.tau_command is None else self.tau_command[k:],
+                         end_state=self.end_state)
 
     def lyapunov(self, model: DeltaModel, qd_des: ArrayLike, qdd_des: ArrayLike, *,
                  bound_values: Mapping[str, float] | None = None) -> "LyapunovMonitor":
@@ -739,6 +746,7 @@ class Simulator:
         disturbances: Sequence[ArrayLike | None] | None = None,
         encoder_offsets: Sequence[ArrayLike | None] | None = None,
         plants: Sequence[PlantSpec] | None = None,
+        initial_states: Sequence[ArrayLike | None] | None = None,
         check: bool = True,
     ) -> list[SimResult]:
         """Simulate several runs on the same reference at once, in one mapped call.
@@ -749,7 +757,9 @@ class Simulator:
         batch of that structure (:attr:`parallel_mode` tells which). On this 2-core machine
         under the other helpers' load threads won by 1.0-1.6x when measured (issue 16), but
         the measurement decides, not that figure. A single run is one call of the compiled
-        chunks chained (no mapping).
+        chunks chained (no mapping), and so is each run with :attr:`threads` = 1 (a sweep's
+        worker process, which is one core): the same numbers as a serial map, without
+        building one per batch size.
 
         Every argument is per run; a sequence of length 1 is used for every run, so
         (gain set x realisation) batches are the outer product laid out by the caller.
@@ -769,7 +779,11 @@ class Simulator:
         plants : sequence of PlantSpec, optional
             Plant realisations (default: the simulator's plant); each must share the
             simulator's structure. Their continuous values enter at run time: no compile.
-
+        initial_states : sequence of array_like (15,) or None, optional
+            Start each run from this whole loop state (the :attr:`SimResult.end_state` of
+            a run of the preceding samples, with the same gains, law, offsets and plant)
+            instead of at rest on the reference's first sample: a run split in two is
+            the unsplit run exactly. None (default, or per run): :meth:`initial_state`.
         check : bool, optional
             Raise on the first diverging run (default). With False no run raises: each
             result's ``info["diverged"]`` holds the message, or None (e.g. for a tuner,
@@ -796,6 +810,7 @@ class Simulator:
         dists = _per_run(list(disturbances) if disturbances is not None else [None], m, "disturbances")
         offs = _per_run(list(encoder_offsets) if encoder_offsets is not None else [None], m, "encoder_offsets")
         plant_list = _per_run(list(plants) if plants is not None else [self.plant], m, "plants")
+        starts = _per_run(list(initial_states) if initial_states is not None else [None], m, "initial_states")
         n = len(ref.t)
         inputs: dict[int, NDArray[np.float64]] = {}  # runs without their own disturbance share their plant's
         Rs = []
@@ -812,7 +827,8 @@ class Simulator:
                 vectors[id(pl)] = self.plant_vector(pl)
         P = np.stack([np.concatenate([self._control_vector(g, s, o), vectors[id(pl)]])
                       for g, s, o, pl in zip(gains, specs, offs, plant_list)])
-        Z0 = np.stack([self.initial_state(ref, o, pl) for o, pl in zip(offs, plant_list)])
+        Z0 = np.stack([self.initial_state(ref, o, pl) if z is None else _loop_state(z)
+                       for o, pl, z in zip(offs, plant_list, starts)])
         total = Rs[0].shape[0]
         states = np.empty((m, total + 1, _N_STATE))
         torques = np.empty((m, total, 3))
@@ -820,7 +836,11 @@ class Simulator:
         cond = np.empty((m, total, 5))
         commanded = np.empty((m, total, 3))
         states[:, 0] = Z0
-        for a, b in _run_blocks(m):  # power-of-two blocks: a few mapped functions serve any batch size
+        # one thread (a sweep's worker): one call of the single-run function per run, its
+        # outputs written in place; what a serial map computes, without building a
+        # Function.map per batch size (~0.13 s each, paid again by every worker process)
+        blocks = _run_blocks(m) if self.threads > 1 else [(k, k + 1) for k in range(m)]
+        for a, b in blocks:  # power-of-two blocks: a few mapped functions serve any batch size
             mb = b - a
             R = Rs[a] if mb == 1 else np.concatenate(Rs[a:b])
             Z, T, X, D, U = self._evaluate_batch(total, mb, [Z0[a:b], R, P[a:b]])
@@ -841,7 +861,7 @@ class Simulator:
                 tau=torques[k, :n].copy(), x=xs[k, :n].copy(), x_des=ref.x.copy(), q_des=ref.q.copy(),
                 controller=specs[k], plant=plant_list[k].name, gains=gains[k],
                 info={"dt": self.dt, "substeps": self.substeps, "diverged": problems[k]},
-                tau_command=commanded[k, :n].copy(),
+                tau_command=commanded[k, :n].copy(), end_state=states[k, n].copy(),
             )
             for k in range(m)
         ]
@@ -897,8 +917,6 @@ class Simulator:
         """Evaluate ``m`` runs in one call, mapped on threads or serially, whichever measured faster."""
         if m == 1:
             return evaluate_dense(self._run_function(total), args)
-        if self.threads <= 1:
-            return evaluate_dense(self._mapped(total, m, "serial"), args)
         key = (self._key, self.threads)
         mode = _PARALLEL_MODE.get(key)
         if mode is not None:
@@ -1017,6 +1035,17 @@ def _segments(n: int) -> list[tuple[int, int]]:
         out.append((start, start + small))
         start += small
     return out
+
+
+def _loop_state(z: ArrayLike) -> NDArray[np.float64]:
+    """A given initial loop state (:attr:`SimResult.end_state`), checked for its shape.
+
+    Not for finiteness: a state that is not finite is a divergence at the run's first
+    sample, reported as such by the run's check like any other."""
+    a = np.asarray(z, dtype=float)
+    if a.shape != (_N_STATE,):
+        raise ConfigError(f"an initial state must have {_N_STATE} entries (SimResult.end_state), got shape {a.shape}")
+    return a
 
 
 def _per_run(items: Sequence[Any], m: int, name: str) -> list[Any]:

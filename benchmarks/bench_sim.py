@@ -60,7 +60,9 @@ def previous_run(sim: Simulator, traj, gains: Gains, spec: ControllerSpec) -> np
     states[:, 0] = Z0
     for start, stop in _segments(n):
         K = stop - start
-        Z, T, X, D = _call(sim.chunk_functions[K], [Z0, R[start:stop], P])
+        fn = sim.chunk_functions[K]
+        outs = _call(fn, [Z0, R[start:stop], P])  # every output is allocated and computed
+        Z, D = outs[fn.index_out("Z")], outs[fn.index_out("cond")]
         Zc = Z.T.reshape(1, K, N_STATE)
         states[:, start + 1: stop + 1] = Zc
         cond[:, start:stop] = D.T.reshape(1, K, 5)

@@ -26,9 +26,9 @@ here they are computed over a :class:`~delta_ctrl.workspace.Workspace`:
   ``||qdd|| <= acceleration_bound`` when the mismatch states one, or (default) every
   ``qdd = M_true^-1 (tau - C_true qd - G_true - w)`` with ``|tau_i| <= torque_limit``. The
   Coulomb term is relaxed to the box ``|c_i| <= f_c`` (it covers sgn(qd) and stiction).
-  The true M, C, G are affine in the masses, and are obtained from the model built for
-  the nominal robot and for robots with one mass changed, never from a second copy of the
-  equations.
+  The true M, C, G are the model's own, parametric in the lumped masses
+  (``ModelFunctions.*_theta``, linear in them) at those of the true masses
+  (:func:`~delta_ctrl.params.lumped_masses`), never a second copy of the equations.
 
 Method (each bound): a scrambled Sobol sequence over the workspace and the auxiliary
 variables (sampled where their extreme lies: unit speed directions on the sphere; for mu
@@ -64,6 +64,7 @@ from .gains import RANGES as GAIN_RANGES
 from .errors import ConfigError, WorkspaceError
 from .mismatch import Mismatch
 from .model import DeltaModel
+from .params import lumped_masses
 from .numeric import MAP_THREADS, build_library, compile_functions, evaluate_blocks, evaluate_dense, run_solver
 from .tables import Cell, Column, Table
 from .workspace import SpeedBound, Workspace, sobol_chunks
@@ -428,6 +429,7 @@ class BoundsEngine:
             "mu": _Spec("mu", "max", ("qd",), 6),
             "l_d": _Spec("l_d", "max", ("qd", "theta", "a", "c", "w"), 21),
         }
+        self._d_sx: ca.Function | None = None
         self._d_fun: ca.Function | None = None
         self._d_mapped: dict[int, ca.Function] = {}
 
@@ -438,35 +440,35 @@ class BoundsEngine:
         return self.mismatch.acceleration_bound is None
 
     def _d_expr(self, q: ca.SX, qd: ca.SX, theta: ca.SX, a: ca.SX, c: ca.SX, w: ca.SX) -> ca.SX:
-        """d of eq. (3) as an expression (see the module docstring)."""
+        """d of eq. (3) as an expression (see the module docstring).
+
+        The true M, C, G are the model's mass-parametric ones (``*_theta``) at the lumped
+        masses (:func:`~delta_ctrl.params.lumped_masses`) of the true masses ``theta``.
+        """
         p0 = self.model.params
         f0 = self.model.functions
+        true = dict(zip(self.mismatch.parameter_names, ca.vertsplit(theta)))
+        lumped = ca.vertcat(*lumped_masses(
+            true["plate_mass"], true["payload_mass"], true["upper_arm_mass"], true["forearm_mass"],
+            true["elbow_mass"], true["motor_inertia"], upper_arm_length=p0.upper_arm_length,
+            gear_ratio=p0.gear_ratio, share=p0.forearm_elbow_share))
         M0, C0, G0 = f0.mass_matrix(q), f0.coriolis_matrix(q, qd), f0.gravity(q)
-        dM = ca.SX.zeros(3, 3)
-        dC = ca.SX.zeros(3, 3)
-        dG = ca.SX.zeros(3, 1)
-        for k, name in enumerate(self.mismatch.parameter_names):
-            nominal = getattr(p0, name)
-            step = nominal if nominal > 0 else 0.1
-            fk = self._basis(name, nominal + step).functions
-            scale = (theta[k] - nominal) / step
-            dM += scale * (fk.mass_matrix(q) - M0)
-            dC += scale * (fk.coriolis_matrix(q, qd) - C0)
-            dG += scale * (fk.gravity(q) - G0)
+        M, C, G = f0.mass_matrix_theta(q, lumped), f0.coriolis_matrix_theta(q, qd, lumped), f0.gravity_theta(q, lumped)
         w_total = self.mismatch.viscous_friction * qd + c + w
-        if self.torque_mode:
-            qdd = ca.solve(M0 + dM, a - (C0 + dC) @ qd - (G0 + dG) - w_total)
-        else:
-            qdd = a
-        return dM @ qdd + dC @ qd + dG + w_total
+        qdd = ca.solve(M, a - C @ qd - G - w_total) if self.torque_mode else a
+        return (M - M0) @ qdd + (C - C0) @ qd + (G - G0) + w_total
 
-    def _basis(self, name: str, value: float) -> DeltaModel:
-        return DeltaModel(self.model.params.replace(**{name: value}), jit=False)
+    def _d_function(self) -> ca.Function:
+        """d of eq. (3) as an SX Function of (q, qd, theta, a, c, w), built once per engine
+        (the sampled batches compile it; the l_d refinement inlines it)."""
+        if self._d_sx is None:
+            s = [ca.SX.sym(n, k) for n, k in (("q", 3), ("qd", 3), ("theta", 6), ("a", 3), ("c", 3), ("w", 3))]
+            self._d_sx = ca.Function("disturbance", s, [ca.cse(self._d_expr(*s))])
+        return self._d_sx
 
     def _disturbance(self, Q, QD, TH, A, Cc, W) -> NDArray[np.float64]:
         if self._d_fun is None:
-            s = [ca.SX.sym(n, k) for n, k in (("q", 3), ("qd", 3), ("theta", 6), ("a", 3), ("c", 3), ("w", 3))]
-            self._d_fun = _compile(ca.Function("disturbance", s, [ca.cse(self._d_expr(*s))]), self.model.jit)
+            self._d_fun = _compile(self._d_function(), self.model.jit)
         return evaluate_blocks(self._d_map, [Q, QD, TH, A, Cc, W], _BLOCK)[0].T
 
     def _d_map(self, n: int) -> ca.Function:
@@ -673,7 +675,7 @@ class BoundsEngine:
             c = add("c", 3, -mm.coulomb_friction, mm.coulomb_friction)
             w = add("w", 3, -ca.inf, ca.inf)
             norm_le(w, mm.disturbance_bound**2, equal=mm.disturbance_bound > 0)  # and in w
-            obj = ca.sumsqr(self._d_expr(q, qd, th, a, c, w))
+            obj = ca.sumsqr(self._d_function()(q, qd, th, a, c, w))
         else:
             raise ValueError(f"unknown bound {name!r}")
         z = ca.vertcat(*blocks.values())

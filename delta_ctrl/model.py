@@ -124,6 +124,14 @@ class ModelFunctions:
     of this geometry with the lumped masses theta = (m_nt, I_b, m_g)
     (:data:`~delta_ctrl.params.INERTIAL_PARAMETERS`) as an input: the simulator's true
     robot, whose masses are run-time inputs of the compiled step."""
+    mass_matrix_theta: ca.Function
+    """M = mass_matrix_theta(q, theta): ``mass_matrix`` of a robot of this geometry with the
+    lumped masses theta = (m_nt, I_b, m_g) as an input (linear in theta): the bounds'
+    true robot of a mismatch model (:mod:`delta_ctrl.bounds`, l_d)."""
+    coriolis_matrix_theta: ca.Function
+    """C = coriolis_matrix_theta(q, qd, theta): likewise for ``coriolis_matrix``."""
+    gravity_theta: ca.Function
+    """G = gravity_theta(q, theta): likewise for ``gravity``."""
     mass_matrix_xq: ca.Function
     """M = mass_matrix_xq(q, x): M through the velocity relation at a given plate position x
     (equal to ``mass_matrix(q)`` where x = fk(q), e.g. q = ik(x)). Without the forward
@@ -313,20 +321,24 @@ class DeltaModel:
         fd_vr_theta = F("forward_dynamics_vr_theta", [q, qd, tau, theta], [qdd_vr],
                         ["q", "qd", "tau", "theta"], ["qdd"])
         nominal = ca.DM(p.inertial_vector())
+        parametric: dict[str, ca.Function] = {}
 
         def fixed(name: str, args: list[ca.SX], names: list[str], out: ca.SX, out_name: str) -> ca.Function:
             """A Function of ``args`` with theta fixed at the model's own parameters."""
-            with_theta = F(name + "_theta", [*args, theta], [out])
+            with_theta = parametric[name] = F(name + "_theta", [*args, theta], [out], [*names, "theta"], [out_name])
             return F(name, args, [with_theta(*args, nominal)], names, [out_name])
 
+        mass_matrix = fixed("mass_matrix", [q], ["q"], M, "M")
+        coriolis_matrix = fixed("coriolis_matrix", [q, qd], ["q", "qd"], C, "C")
+        gravity = fixed("gravity", [q], ["q"], G, "G")
         return ModelFunctions(
             fk=F("fk", [q], [x_fk], ["q"], ["x"]),
             ik=F("ik", [x], [q_ik_v], ["x"], ["q"]),
             jacobian=F("jacobian", [q], [J], ["q"], ["J"]),
             jacobian_dot=F("jacobian_dot", [q, qd], [Jdot], ["q", "qd"], ["Jdot"]),
-            mass_matrix=fixed("mass_matrix", [q], ["q"], M, "M"),
-            coriolis_matrix=fixed("coriolis_matrix", [q, qd], ["q", "qd"], C, "C"),
-            gravity=fixed("gravity", [q], ["q"], G, "G"),
+            mass_matrix=mass_matrix,
+            coriolis_matrix=coriolis_matrix,
+            gravity=gravity,
             potential_energy=fixed("potential_energy", [q], ["q"], V, "V"),
             kinetic_energy=fixed("kinetic_energy", [q, qd], ["q", "qd"], T, "T"),
             inverse_dynamics=fixed("inverse_dynamics", [q, qd, qdd], ["q", "qd", "qdd"], tau_id, "tau"),
@@ -334,6 +346,9 @@ class DeltaModel:
             inverse_dynamics_vr=fixed("inverse_dynamics_vr", [q, qd, qdd], ["q", "qd", "qdd"], tau_vr, "tau"),
             forward_dynamics_vr=fixed("forward_dynamics_vr", [q, qd, tau], ["q", "qd", "tau"], qdd_vr, "qdd"),
             forward_dynamics_vr_theta=fd_vr_theta,
+            mass_matrix_theta=parametric["mass_matrix"],
+            coriolis_matrix_theta=parametric["coriolis_matrix"],
+            gravity_theta=parametric["gravity"],
             mass_matrix_xq=fixed("mass_matrix_xq", [q, x], ["q", "x"], M_xq, "M"),
             gravity_xq=fixed("gravity_xq", [q, x], ["q", "x"], G_xq, "G"),
             coriolis_matrix_xq=fixed("coriolis_matrix_xq", [q, x, qd], ["q", "x", "qd"], C_xq, "C"),

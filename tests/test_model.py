@@ -320,3 +320,21 @@ def _cylinder(rng: np.random.Generator, n: int) -> np.ndarray:
     rho = 0.15 * np.sqrt(rng.random(n))
     th = 2 * np.pi * rng.random(n)
     return np.column_stack([rho * np.cos(th), rho * np.sin(th), rng.uniform(-0.47, -0.33, n)])
+
+
+def test_mass_parametric_dynamics_equal_a_model_built_for_those_masses(model: DeltaModel, params: DeltaParams,
+                                                                       rng: np.random.Generator) -> None:
+    """M, C, G with the lumped masses as an input (``*_theta``), at another robot's lumped
+    masses, against a model built for that robot; at the model's own masses, against itself."""
+    other_params = params.replace(plate_mass=1.3 * params.plate_mass, payload_mass=0.2, forearm_mass=0.8 * params.forearm_mass,
+                                  motor_inertia=1.5 * params.motor_inertia)
+    other = DeltaModel(other_params, jit=False)
+    f = model.functions
+    for x in ([0.05, -0.03, -0.42], [-0.1, 0.02, -0.36], [0.0, 0.0, -0.40]):
+        q, qd = model.ik(np.array(x)), rng.normal(size=3)
+        for th, ref in ((other_params.inertial_vector(), other), (params.inertial_vector(), model)):
+            # equal to round-off (the same expressions, theta substituted at run time): 1e-12 relative
+            np.testing.assert_allclose(np.array(f.mass_matrix_theta(q, th)), ref.mass_matrix(q), rtol=1e-12, atol=0)
+            np.testing.assert_allclose(np.array(f.coriolis_matrix_theta(q, qd, th)), ref.coriolis_matrix(q, qd),
+                                       rtol=1e-12, atol=1e-15)
+            np.testing.assert_allclose(np.array(f.gravity_theta(q, th)).ravel(), ref.gravity(q), rtol=1e-12, atol=0)

@@ -429,7 +429,6 @@ class BoundsEngine:
             "mu": _Spec("mu", "max", ("qd",), 6),
             "l_d": _Spec("l_d", "max", ("qd", "theta", "a", "c", "w"), 21),
         }
-        self._d_sx: ca.Function | None = None
         self._d_fun: ca.Function | None = None
         self._d_mapped: dict[int, ca.Function] = {}
 
@@ -458,17 +457,10 @@ class BoundsEngine:
         qdd = ca.solve(M, a - C @ qd - G - w_total) if self.torque_mode else a
         return (M - M0) @ qdd + (C - C0) @ qd + (G - G0) + w_total
 
-    def _d_function(self) -> ca.Function:
-        """d of eq. (3) as an SX Function of (q, qd, theta, a, c, w), built once per engine
-        (the sampled batches compile it; the l_d refinement inlines it)."""
-        if self._d_sx is None:
-            s = [ca.SX.sym(n, k) for n, k in (("q", 3), ("qd", 3), ("theta", 6), ("a", 3), ("c", 3), ("w", 3))]
-            self._d_sx = ca.Function("disturbance", s, [ca.cse(self._d_expr(*s))])
-        return self._d_sx
-
     def _disturbance(self, Q, QD, TH, A, Cc, W) -> NDArray[np.float64]:
         if self._d_fun is None:
-            self._d_fun = _compile(self._d_function(), self.model.jit)
+            s = [ca.SX.sym(n, k) for n, k in (("q", 3), ("qd", 3), ("theta", 6), ("a", 3), ("c", 3), ("w", 3))]
+            self._d_fun = _compile(ca.Function("disturbance", s, [ca.cse(self._d_expr(*s))]), self.model.jit)
         return evaluate_blocks(self._d_map, [Q, QD, TH, A, Cc, W], _BLOCK)[0].T
 
     def _d_map(self, n: int) -> ca.Function:
@@ -675,7 +667,7 @@ class BoundsEngine:
             c = add("c", 3, -mm.coulomb_friction, mm.coulomb_friction)
             w = add("w", 3, -ca.inf, ca.inf)
             norm_le(w, mm.disturbance_bound**2, equal=mm.disturbance_bound > 0)  # and in w
-            obj = ca.sumsqr(self._d_function()(q, qd, th, a, c, w))
+            obj = ca.sumsqr(self._d_expr(q, qd, th, a, c, w))
         else:
             raise ValueError(f"unknown bound {name!r}")
         z = ca.vertcat(*blocks.values())

@@ -48,10 +48,12 @@ sample only if it is better. The reported point reproduces the reported value.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -412,11 +414,17 @@ class BoundsEngine:
         (0.2 to 2.8 MB per NLP; 1 to 15 s of gcc -O0 each on first use) for a gain of
         1.2 to 2.3 times per solve, so it pays only when a configuration is refined often
         (the envelope, a report). Without a C compiler the interpreter is used.
+    refine_threads : int, optional
+        Threads of the refinement (:meth:`refine_many`: each bound's solves on one of
+        them); default :data:`~delta_ctrl.numeric.MAP_THREADS` (the machine's two cores).
+        The results do not depend on it.
     """
 
     def __init__(self, model: DeltaModel, workspace: Workspace | None = None,
-                 mismatch: Mismatch | None = None, *, compiled_refinement: bool = False) -> None:
+                 mismatch: Mismatch | None = None, *, compiled_refinement: bool = False,
+                 refine_threads: int | None = None) -> None:
         self.model = model
+        self.refine_threads = MAP_THREADS if refine_threads is None else max(1, int(refine_threads))
         self.compiled_refinement = bool(compiled_refinement)
         self.workspace = workspace if workspace is not None else Workspace.default()
         self.mismatch = mismatch if mismatch is not None else Mismatch.default()
@@ -707,43 +715,89 @@ class BoundsEngine:
         list of (value, state)
             For each start, the exact value at the projected optimum and that state.
         """
-        solver, meta = self._nlp(name)
+        return self.refine_many({name: starts}, V_m=V_m)[name]
+
+    def refine_many(self, starts: Mapping[str, Sequence[dict[str, NDArray[np.float64]]]], *,
+                    V_m: float | None = None) -> dict[str, list[tuple[float, dict[str, NDArray[np.float64]]]]]:
+        """:meth:`refine` of several bounds, their IPOPT solves on :attr:`refine_threads` threads.
+
+        Each bound's solver runs on one thread (its lane), the bounds spread over the lanes
+        by their work (starts times the size of the NLP's Hessian); building the NLPs,
+        preparing the starts and evaluating the optima stay on the calling thread, so that
+        only finished numeric CasADi Functions run concurrently. The bounds with the most
+        starts are built first, so that the longest lane starts early. Each solve is the
+        same as on one thread: the results are identical (the tests compare).
+
+        Parameters
+        ----------
+        starts : Mapping[str, Sequence[dict[str, ndarray]]]
+            The starting states of each bound to refine.
+        V_m : float, optional
+            The joint speed bound [rad/s] (a parameter of the NLPs).
+
+        Returns
+        -------
+        dict
+            For each bound of ``starts``: :meth:`refine`'s list of (value, state).
+        """
         V = float(V_m) if V_m is not None else 1.0
-        results = []
-        for start in starts:
-            st = {k: np.atleast_2d(v)[:1] for k, v in self._project(
-                {k: np.atleast_2d(v)[0] for k, v in start.items()}, V).items()}
-            Q = self.workspace.joint_angles(self.model, st["p"])
-            parts = []
-            for key in meta["sizes"]:
-                if key == "u":
-                    parts.append(self._aux_start(name, st, Q))
-                else:
-                    parts.append(st[key][0])
-            start_value = float(self.evaluate(name, st, Q)[0])
-            obj_scale = start_value if name in ("beta1", "beta2") else start_value**2
-            x0 = np.concatenate(parts)
-            sol = run_solver(lambda: solver(x0=x0, p=[V, max(obj_scale, 1e-300)], lbx=meta["lbx"],
-                                            ubx=meta["ubx"], lbg=meta["lbg"], ubg=meta["ubg"]), solver.stats)
-            z = np.asarray(sol["x"], dtype=float).ravel()
-            if not np.all(np.isfinite(z)):
-                continue
-            new: dict[str, NDArray[np.float64]] = {}
-            i = 0
-            for key, size in meta["sizes"].items():
-                new[key] = z[i:i + size]
-                i += size
-            new.pop("u", None)
-            new = self._project(new, V)
-            try:
-                val = float(self.evaluate(name, {k: v[None, :] for k, v in new.items()})[0])
-            except WorkspaceError:
-                if self.workspace.contains(new["p"]):
-                    raise
-                continue
-            if math.isfinite(val):
-                results.append((val, new))
-        return results
+        order = sorted((k for k in starts if starts[k]), key=lambda k: -len(starts[k]))
+        lanes = max(1, min(self.refine_threads, len(order)))
+        pools = [ThreadPoolExecutor(1, thread_name_prefix=f"refine{i}") for i in range(lanes)] if lanes > 1 else []
+        load = [0.0] * lanes
+        pending: dict[str, list[Any]] = {k: [] for k in starts}
+        try:
+            for k in order:
+                solver, meta = self._nlp(k)
+                lane = int(np.argmin(load))
+                load[lane] += len(starts[k]) * _solve_work(solver)
+                for start in starts[k]:
+                    args = self._solver_args(k, start, V, meta)
+                    call = functools.partial(run_solver, functools.partial(solver, **args), solver.stats)
+                    pending[k].append(pools[lane].submit(call) if pools else _Done(call()))
+            return {k: [r for sol in pending[k] if (r := self._optimum(k, sol.result(), V)) is not None]
+                    for k in starts}
+        finally:
+            for pool in pools:
+                pool.shutdown(wait=False, cancel_futures=True)
+
+    def _solver_args(self, name: str, start: dict[str, NDArray[np.float64]], V: float,
+                     meta: dict[str, Any]) -> dict[str, Any]:
+        """The arguments of the refinement solve of ``name`` from ``start``: x0, p and the boxes."""
+        st = {k: np.atleast_2d(v)[:1] for k, v in self._project(
+            {k: np.atleast_2d(v)[0] for k, v in start.items()}, V).items()}
+        Q = self.workspace.joint_angles(self.model, st["p"])
+        parts = []
+        for key in meta["sizes"]:
+            if key == "u":
+                parts.append(self._aux_start(name, st, Q))
+            else:
+                parts.append(st[key][0])
+        start_value = float(self.evaluate(name, st, Q)[0])
+        obj_scale = start_value if name in ("beta1", "beta2") else start_value**2
+        return {"x0": np.concatenate(parts), "p": [V, max(obj_scale, 1e-300)], "lbx": meta["lbx"],
+                "ubx": meta["ubx"], "lbg": meta["lbg"], "ubg": meta["ubg"]}
+
+    def _optimum(self, name: str, sol: Mapping[str, Any], V: float) -> tuple[float, dict[str, NDArray[np.float64]]] | None:
+        """The exact value at the projected optimum of a solve and that state (None: no usable optimum)."""
+        meta = self._specs[name].nlp_meta
+        z = np.asarray(sol["x"], dtype=float).ravel()
+        if not np.all(np.isfinite(z)):
+            return None
+        new: dict[str, NDArray[np.float64]] = {}
+        i = 0
+        for key, size in meta["sizes"].items():
+            new[key] = z[i:i + size]
+            i += size
+        new.pop("u", None)
+        new = self._project(new, V)
+        try:
+            val = float(self.evaluate(name, {k: v[None, :] for k, v in new.items()})[0])
+        except WorkspaceError:
+            if self.workspace.contains(new["p"]):
+                raise
+            return None
+        return (val, new) if math.isfinite(val) else None
 
     def _project(self, st: dict[str, NDArray[np.float64]], V: float) -> dict[str, NDArray[np.float64]]:
         """Pull an optimum back into the feasible set (IPOPT may overshoot by its tolerance)."""
@@ -801,6 +855,15 @@ class BoundsEngine:
         """
         check_samples(samples)
         sampled = self.sample(names, samples, V_m=V_m, seed=seed, show_progress=show_progress)
+        refined: dict[str, list[tuple[float, dict[str, NDArray[np.float64]]]]] = {}
+        if refine:
+            begin = {}
+            for k in names:
+                k_starts = starts if starts is not None else (_STARTS_L_D if k == "l_d" else _STARTS)
+                rows = [u[: self._specs[k].dims] for _, u in sampled[k][1]]
+                begin[k] = [self._decode(u[None, :], V_m or 1.0, k) for u in _separated(rows, k_starts)]
+                begin[k] += [self.state_of(a, V_m) for a in (extra_starts or {}).get(k, ())]
+            refined = self.refine_many(begin, V_m=V_m)
         out = {}
         for k in names:
             record, pool = sampled[k]
@@ -809,11 +872,7 @@ class BoundsEngine:
             best_state = {key: v[0] for key, v in self._decode(best_u[None, :], V_m or 1.0, k).items()}
             conv = list(record)
             if refine:
-                k_starts = starts if starts is not None else (_STARTS_L_D if k == "l_d" else _STARTS)
-                rows = [u[: self._specs[k].dims] for _, u in pool]
-                begin = [self._decode(u[None, :], V_m or 1.0, k) for u in _separated(rows, k_starts)]
-                begin += [self.state_of(a, V_m) for a in (extra_starts or {}).get(k, ())]
-                for val, st in self.refine(k, begin, V_m=V_m):
+                for val, st in refined[k]:
                     if sign * val > sign * best_val:
                         best_val, best_state = val, st
                 conv.append(("refined", best_val))
@@ -883,6 +942,24 @@ class BoundsEngine:
         float
         """
         return float(self.evaluate(name, self.state_of(argmax))[0])
+
+
+class _Done:
+    """A result already computed, read like a ``Future`` (the refinement on one thread)."""
+
+    def __init__(self, value: Any) -> None:
+        self._value = value
+
+    def result(self) -> Any:
+        return self._value
+
+
+def _solve_work(solver: ca.Function) -> float:
+    """Relative work of one solve: the instructions of the NLP's Hessian (1 when unknown, e.g. compiled)."""
+    try:
+        return float(max(1, solver.get_function("nlp_hess_l").n_instructions()))
+    except RuntimeError:
+        return 1.0
 
 
 def _compiled_solver(solver: ca.Function, name: str) -> ca.Function:

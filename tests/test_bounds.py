@@ -244,3 +244,17 @@ def test_compiled_refinement_equals_interpreted(model: DeltaModel, engine: Bound
         assert ref.convergence[-1][0] == got[k].convergence[-1][0] == "refined"
         assert got[k].value == pytest.approx(ref.value, rel=1e-9)
         assert eng.value_at(k, got[k].argmax) == pytest.approx(got[k].value, rel=1e-10)
+
+
+def test_refinement_on_threads_equals_one_thread(model: DeltaModel) -> None:
+    """The bounds' solves spread over two threads give the same bounds and maximisers as on one
+    thread, exactly (tolerance 0: the same solves of the same NLPs from the same starts)."""
+    names = ["beta1", "beta2", "K_c", "K_G", "mu", "l_d"]
+    got = {}
+    for threads in (1, 2):
+        eng = BoundsEngine(model, Workspace(joint_speed_bound=V_M), refine_threads=threads)
+        got[threads] = eng.compute(names, 2**12, V_m=V_M, show_progress=False)
+    for k in names:
+        assert got[1][k].convergence[-1][0] == "refined"
+        assert got[2][k].value == got[1][k].value
+        assert got[2][k].argmax == got[1][k].argmax

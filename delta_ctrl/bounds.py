@@ -602,7 +602,7 @@ class BoundsEngine:
                     if done < c <= done + len(vals):
                         record[k].append((str(c), sign[k] * max(best[k], float(vals[: c - done].max()))))
                 best[k] = max(best[k], float(vals.max()))
-                top = np.argsort(vals)[-_POOL:]
+                top = _top(vals, _POOL)
                 pv, pu = pool[k]
                 pv, pu = np.concatenate([pv, vals[top]]), np.vstack([pu, U[top]])
                 keep = np.argsort(pv)[-_POOL:]
@@ -975,6 +975,25 @@ def _compiled_solver(solver: ca.Function, name: str) -> ca.Function:
         gen.add(solver.get_function(fn))
     lib = build_library(gen.dump(), f"delta_ctrl_{name}", ("-O0",))
     return solver if lib is None else ca.nlpsol(name, "ipopt", str(lib), _IPOPT)
+
+
+def _top(vals: NDArray[np.float64], k: int) -> NDArray[np.float64]:
+    """The indices ``np.argsort(vals)[-k:]`` (the ``k`` largest, ascending), in O(n) when unambiguous.
+
+    ``argpartition`` finds the ``k`` largest; when they are distinct and strictly above
+    the rest, their ascending order is the one of the full sort, and so are the indices.
+    With ties among them or at the boundary, the full sort decides (as before).
+    """
+    n = len(vals)
+    if n <= k:
+        return np.argsort(vals)
+    top = np.argpartition(vals, n - k)[n - k:]
+    tv = vals[top]
+    order = np.argsort(tv)
+    tv = tv[order]
+    if np.all(np.diff(tv) > 0) and np.count_nonzero(vals >= tv[0]) == k:
+        return top[order]
+    return np.argsort(vals)[-k:]
 
 
 def _separated(rows: Sequence[NDArray[np.float64]], k: int = _STARTS, min_dist: float = 0.1) -> list[NDArray[np.float64]]:

@@ -258,3 +258,14 @@ def test_refinement_on_threads_equals_one_thread(model: DeltaModel) -> None:
         assert got[1][k].convergence[-1][0] == "refined"
         assert got[2][k].value == got[1][k].value
         assert got[2][k].argmax == got[1][k].argmax
+
+
+def test_top_equals_the_tail_of_the_full_sort() -> None:
+    """The sampling's pool selection (argpartition) picks the indices of argsort's tail, ties included."""
+    from delta_ctrl.bounds import _top
+
+    rng = np.random.default_rng(0)
+    for trial in range(300):
+        n = int(rng.integers(1, 2000))
+        vals = rng.random(n) if trial % 3 else np.round(rng.random(n), 2)  # every third with ties
+        np.testing.assert_array_equal(_top(vals, 64), np.argsort(vals)[-64:])

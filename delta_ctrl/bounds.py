@@ -1580,7 +1580,7 @@ def _solve_work(solver: ca.Function) -> float:
     """Relative work of one solve: the instructions of the NLP's Hessian (1 when unknown, e.g. compiled)."""
     try:
         return float(max(1, solver.get_function("nlp_hess_l").n_instructions()))
-    except RuntimeError:
+    except (RuntimeError, AttributeError):  # an external (compiled) Hessian, or a wrapped solver
         return 1.0
 
 

@@ -47,6 +47,8 @@ sample only if it is better. The reported point reproduces the reported value.
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import functools
 import math
 import sys
@@ -1180,6 +1182,7 @@ class BoundsEngine:
         self.mismatch = mismatch if mismatch is not None else Mismatch.default()
         self._box = self.mismatch.parameter_box(model.params)
         self._nlps: dict[str, tuple[ca.Function, dict[str, Any]]] = {}
+        self._memo: dict[tuple[Any, ...], Bound] = {}
         self._d_fun: ca.Function | None = None
         self._d_mapped: dict[int, ca.Function] = {}
 
@@ -1261,7 +1264,8 @@ class BoundsEngine:
 
     # ------------------------------------------------------------ sampling
     def sample(self, names: Sequence[str], n: int, *, V_m: float | None = None, seed: int = 0,
-               checkpoints: Sequence[int] = CHECKPOINTS, show_progress: bool | None = None
+               checkpoints: Sequence[int] = CHECKPOINTS, show_progress: bool | None = None,
+               dim: int | None = None
                ) -> dict[str, tuple[list[tuple[str, float]], list[tuple[float, NDArray[np.float64]]]]]:
         """Sample bounds ``names`` at the first ``n`` points of one Sobol sequence.
 
@@ -1274,6 +1278,9 @@ class BoundsEngine:
             Seed of the random (or scrambled Sobol) draws.
         checkpoints : Sequence[int], optional
         show_progress : bool, optional
+        dim : int, optional
+            Columns of the Sobol sequence (default, and at least: the most any of the bounds
+            uses). The points, and so each bound's samples, depend on it.
 
         Returns
         -------
@@ -1287,7 +1294,7 @@ class BoundsEngine:
         bounds = {k: sampled_bound(k) for k in names}
         if any(b.needs_speed for b in bounds.values()) and V_m is None:
             raise ConfigError("mu and l_d need the joint speed bound V_m")
-        dim = max(b.dims for b in bounds.values())
+        dim = max([b.dims for b in bounds.values()] + [dim or 0])
         marks = sorted({c for c in checkpoints if c < n} | {n})
         sign = {k: (1.0 if b.sense == "max" else -1.0) for k, b in bounds.items()}
         best = {k: -math.inf for k in names}
@@ -1482,7 +1489,20 @@ class BoundsEngine:
         dict[str, Bound]
         """
         check_samples(samples)
-        sampled = self.sample(names, samples, V_m=V_m, seed=seed, show_progress=show_progress)
+        bounds = {k: sampled_bound(k) for k in names}
+        dim = max(b.dims for b in bounds.values()) if bounds else 0
+        # A bound that does not depend on V_m, computed before with the same samples (the same
+        # Sobol points: same count, seed and dimension), refinement and starts, is the same
+        # bound: it is taken from the memo (e.g. beta1, beta2, K_c, K_G of the second case).
+        memo_key = {k: (k, int(samples), int(seed), bool(refine), starts, dim) for k, b in bounds.items()
+                    if not b.needs_speed and not (extra_starts or {}).get(k)}
+        todo = [k for k in names if k not in memo_key or memo_key[k] not in self._memo]
+        out = {k: dataclasses.replace(b, argmax=copy.deepcopy(b.argmax))
+               for k in names if k not in todo for b in (self._memo[memo_key[k]],)}
+        if not todo:
+            return {k: out[k] for k in names}
+        names = todo
+        sampled = self.sample(names, samples, V_m=V_m, seed=seed, show_progress=show_progress, dim=dim)
         refined: dict[str, list[tuple[float, dict[str, NDArray[np.float64]]]]] = {}
         if refine:
             begin = {}
@@ -1493,7 +1513,6 @@ class BoundsEngine:
                 begin[k] = [bound.decode(self, u[None, :], V_m or 1.0) for u in _separated(rows, k_starts)]
                 begin[k] += [self.state_of(a, V_m) for a in (extra_starts or {}).get(k, ())]
             refined = self.refine_many(begin, V_m=V_m)
-        out = {}
         for k in names:
             bound = sampled_bound(k)
             record, pool = sampled[k]
@@ -1507,7 +1526,9 @@ class BoundsEngine:
                         best_val, best_state = val, st
                 conv.append(("refined", best_val))
             out[k] = Bound(k, float(best_val), self._argmax(bound, best_state), tuple(conv), _UNITS[k])
-        return out
+            if k in memo_key:
+                self._memo[memo_key[k]] = dataclasses.replace(out[k], argmax=copy.deepcopy(out[k].argmax))
+        return {k: out[k] for k in bounds}
 
     def _argmax(self, bound: SampledBound, st: dict[str, NDArray[np.float64]]) -> dict[str, Any]:
         p = np.asarray(st["p"], dtype=float)

@@ -324,3 +324,19 @@ def test_an_unknown_bound_name_is_a_config_error(engine: BoundsEngine) -> None:
             sampled_bound(bad)
     with pytest.raises(ConfigError, match="unknown bound"):
         engine.compute(["beta3"], 16, show_progress=False)
+
+
+def test_bounds_that_do_not_depend_on_v_m_are_reused_and_equal_a_fresh_computation(model: DeltaModel) -> None:
+    """A second compute() at another V_m (the report's second case) takes beta1, beta2, K_c and
+    K_G from the engine's memo: they equal a fresh engine's exactly (tolerance 0, the same
+    Sobol points and solves), while mu and l_d are recomputed at the new V_m."""
+    names = ["beta1", "beta2", "K_c", "K_G", "mu", "l_d"]
+    ws = Workspace(joint_speed_bound=V_M)
+    eng = BoundsEngine(model, ws)
+    eng.compute(names, 2**11, V_m=V_M, show_progress=False)
+    again = eng.compute(names, 2**11, V_m=0.5 * V_M, show_progress=False)
+    fresh = BoundsEngine(model, ws).compute(names, 2**11, V_m=0.5 * V_M, show_progress=False)
+    assert len(eng._memo) == 4
+    for k in names:
+        assert again[k].value == fresh[k].value and again[k].argmax == fresh[k].argmax
+        assert again[k].convergence == fresh[k].convergence

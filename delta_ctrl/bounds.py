@@ -62,7 +62,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .config import as_array, check_range, check_work
+from .config import as_array, check_count, check_range
 from .gains import RANGES as GAIN_RANGES
 from .errors import ConfigError, WorkspaceError
 from .mismatch import Mismatch
@@ -169,6 +169,7 @@ class Bound:
         Returns
         -------
         dict[str, Any]
+            The value, argmax, convergence record (``{checkpoint: value}``), unit and description.
         """
         return {
             "value": self.value,
@@ -205,10 +206,12 @@ class Bounds:
         Parameters
         ----------
         name : str
+            One of :data:`BOUND_NAMES`.
 
         Returns
         -------
         Bound | None
+            The bound, or None when the inputs did not allow it (mu, V_m, alpha, l_d).
         """
         return getattr(self, name)
 
@@ -218,6 +221,7 @@ class Bounds:
         Returns
         -------
         dict[str, float]
+            Value of each computed bound in its SI unit, in the order of :data:`BOUND_NAMES`.
         """
         return {n: b.value for n in BOUND_NAMES if (b := self.get(n)) is not None}
 
@@ -227,6 +231,7 @@ class Bounds:
         Returns
         -------
         dict[str, Any]
+            :meth:`Bound.as_dict` of each computed bound, keyed by name.
         """
         return {n: b.as_dict() for n in BOUND_NAMES if (b := self.get(n)) is not None}
 
@@ -236,6 +241,7 @@ class Bounds:
         Returns
         -------
         list[int]
+            Increasing sample counts, the last one :attr:`samples`.
         """
         return list(dict.fromkeys([c for c in CHECKPOINTS if c < self.samples] + [self.samples]))
 
@@ -249,6 +255,7 @@ class Bounds:
         Returns
         -------
         Table
+            One row per computed bound, with notes on the exact bounds and on mu / (K_c V_m).
         """
         marks = self.checkpoints()
         cols = (Column("bound"), Column("definition"), *[Column(f"n = {m:.0e}", fmt=".6g") for m in marks],
@@ -278,6 +285,7 @@ class Bounds:
         Returns
         -------
         str
+            The table as aligned plain text, one line per bound.
         """
         return self.table().text()
 
@@ -298,10 +306,12 @@ def describe_point(arg: Mapping[str, Any]) -> str:
     Parameters
     ----------
     arg : Mapping[str, Any]
+        A :attr:`Bound.argmax`.
 
     Returns
     -------
     str
+        E.g. ``"x = (12.3, -4.5, -400.0) mm, qd direction (0.10, 0.70, -0.71)"``; ``"n/a"`` when empty.
     """
     if "source" in arg:  # V_m
         return str(arg["source"]) + (f", t = {arg['t']:.4g} s" if arg.get("t") is not None else "")
@@ -1122,6 +1132,7 @@ def sampled_bound(name: str) -> SampledBound:
     Returns
     -------
     SampledBound
+        The stateless bound object of :data:`SAMPLED_BOUNDS`.
 
     Raises
     ------
@@ -1272,12 +1283,17 @@ class BoundsEngine:
         Parameters
         ----------
         names : Sequence[str]
+            Bounds to sample, among beta1, beta2, K_c, K_G, mu, l_d (one sequence serves all).
         n : int
+            Number of Sobol points, >= 1.
         V_m : float, optional
+            The joint speed bound [rad/s]; required for mu and l_d.
         seed : int, optional
             Seed of the random (or scrambled Sobol) draws.
         checkpoints : Sequence[int], optional
+            Sample counts at which the running extreme is recorded (default :data:`CHECKPOINTS`).
         show_progress : bool, optional
+            Progress on stderr; default when stderr is a terminal.
         dim : int, optional
             Columns of the Sobol sequence (default, and at least: the most any of the bounds
             uses). The points, and so each bound's samples, depend on it.
@@ -1362,8 +1378,11 @@ class BoundsEngine:
         Parameters
         ----------
         name : str
+            One of beta1, beta2, K_c, K_G, mu, l_d.
         starts : Sequence[dict[str, ndarray]]
+            Starting states (``p`` and the bound's blocks, one row each), e.g. decoded best samples.
         V_m : float, optional
+            The joint speed bound [rad/s] (a parameter of the NLP); required for mu and l_d.
 
         Returns
         -------
@@ -1487,6 +1506,7 @@ class BoundsEngine:
         Returns
         -------
         dict[str, Bound]
+            Each requested bound: the best of samples and refinement, its argmax and convergence record.
         """
         check_samples(samples)
         bounds = {k: sampled_bound(k) for k in names}
@@ -1552,11 +1572,14 @@ class BoundsEngine:
         Parameters
         ----------
         argmax : Mapping[str, Any]
+            A :attr:`Bound.argmax` (``q``, ``x``, ``qd_direction``, ``qd``, ``params``, ...).
         V_m : float, optional
+            Rescale the joint speed ``qd`` to this norm [rad/s] (a start for another V_m).
 
         Returns
         -------
         dict[str, ndarray]
+            ``p`` (1, 3) and the blocks found in ``argmax`` (``v``, ``qd``, ``theta``, ``a``, ``c``, ``w``), one row each.
         """
         p = np.asarray(argmax.get("x", argmax["q"]), dtype=float)
         st: dict[str, NDArray[np.float64]] = {"p": p[None, :]}
@@ -1578,11 +1601,14 @@ class BoundsEngine:
         Parameters
         ----------
         name : str
+            One of beta1, beta2, K_c, K_G, mu, l_d.
         argmax : Mapping[str, Any]
+            The bound's reported :attr:`Bound.argmax`.
 
         Returns
         -------
         float
+            The bound's quantity at that point, in its unit (equals :attr:`Bound.value` when it reproduces).
         """
         return float(self.evaluate(name, self.state_of(argmax))[0])
 
@@ -1666,6 +1692,7 @@ def alpha_bound(qd: ArrayLike, qdd: ArrayLike, lam: float, t: ArrayLike | None =
     Returns
     -------
     Bound
+        ``name = "alpha"`` [rad/s^2]; argmax: the sample index, its qd, qdd, lambda and time.
 
     Raises
     ------
@@ -1693,12 +1720,16 @@ def speed_bound(workspace: Workspace, qd: ArrayLike | None = None, t: ArrayLike 
     Parameters
     ----------
     workspace : Workspace
+        Gives V_m itself (``joint_speed_bound``) or its safety factor over the trajectory's peak.
     qd : array_like, optional
+        Desired joint speeds [rad/s], shape (N, 3), when V_m comes from the trajectory.
     t : array_like, optional
+        Sample times [s] of ``qd``, to report when the peak speed is reached.
 
     Returns
     -------
     Bound
+        ``name = "V_m"`` [rad/s]; argmax: its source, the peak sample and its time.
     """
     sb: SpeedBound = workspace.speed_bound(None if qd is None else _samples(qd, "qd"))
     arg = sb.as_dict()
@@ -1719,6 +1750,16 @@ def _samples(a: ArrayLike, name: str) -> NDArray[np.float64]:
 def check_samples(samples: int) -> int:
     """Check a number of Sobol samples per bound: an integer >= 1 within the limit of work.
 
+    Parameters
+    ----------
+    samples : int
+        Sobol samples per bound.
+
+    Returns
+    -------
+    int
+        ``samples`` as a Python int.
+
     Raises
     ------
     ConfigError
@@ -1726,10 +1767,8 @@ def check_samples(samples: int) -> int:
     LimitError
         If it exceeds :attr:`~delta_ctrl.config.WorkLimits.samples` (``--max-samples``).
     """
-    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
-        raise ConfigError(f"the number of samples must be an integer >= 1, got {samples!r}")
-    check_work("samples", samples, f"{samples:.3g} Sobol samples per bound")
-    return int(samples)
+    return check_count(samples, "samples", invalid="the number of samples must be an integer >= 1",
+                       what="{:.3g} Sobol samples per bound")
 
 
 # ---------------------------------------------------------------------------- everything
@@ -1782,6 +1821,7 @@ def compute_bounds(
     Returns
     -------
     Bounds
+        The computed bounds (None for those the inputs do not allow), the workspace, mismatch and wall time.
 
     Raises
     ------

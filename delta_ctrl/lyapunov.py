@@ -73,6 +73,7 @@ def kp_integral(e: ArrayLike, gains: Gains, *, fixed: bool = False) -> Arr:
     e : array_like
         Position errors [rad].
     gains : Gains
+        The gains of (13) (K_p0, alpha1, delta1, K_pmin, K_pmax).
     fixed : bool
         PD-SMC's fixed gain K_p0 (then ``K_p0 e^2 / 2``).
 
@@ -233,25 +234,30 @@ class LyapunovMonitor:
         Returns
         -------
         matplotlib.figure.Figure
+            The figure holding the two panels.
         """
-        import matplotlib.pyplot as plt  # noqa: PLC0415
+        from .plotting import new_figure, style  # noqa: PLC0415
 
         if ax is None:
-            fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+            fig, grid = new_figure(2, 1, width=7.0, row_height=2.2)
+            axes = grid[:, 0]
         else:
             axes = ax
             fig = axes[0].figure
-        axes[0].plot(self.t, self.V, lw=1)
-        axes[0].set_ylabel("V (18) [J]")
-        axes[1].plot(self.t, self.V_dot_diff, lw=1, label="dV/dt (differences)")
-        axes[1].plot(self.t, self.V_dot_exact, lw=1, ls="--", label="dV/dt (19)-(21)")
-        if np.isfinite(self.bound_25).any():
-            axes[1].plot(self.t, self.bound_25, lw=1, label="bound (25)")
-        axes[1].set_ylabel("[W]")
-        axes[1].set_xlabel("t [s]")
-        axes[1].legend(fontsize=8)
-        axes[0].set_title(f"Lyapunov function along the run {self.label}".rstrip())
-        fig.tight_layout()
+        with style():
+            axes[0].plot(self.t, self.V, lw=1, color="C0")
+            axes[0].set_ylabel("V (18) [J]")
+            axes[1].plot(self.t, self.V_dot_diff, lw=1, color="C0", label="dV/dt, differences of V along the run")
+            axes[1].plot(self.t, self.V_dot_exact, lw=1, ls="--", color="C1", label="dV/dt, exact (19)-(21)")
+            if np.isfinite(self.bound_25).any():
+                axes[1].plot(self.t, self.bound_25, lw=1.4, color="C2", label="the proof's bound (25)")
+            axes[1].set_ylabel("dV/dt [W]")
+            axes[1].set_xlabel("t [s]")
+            if ax is None:
+                fig.legend(*axes[1].get_legend_handles_labels(), loc="outside lower center", ncol=3, frameon=False)
+            else:
+                axes[1].legend(fontsize=8)
+            axes[0].set_title(f"Lyapunov function along the run {self.label}".rstrip())
         return fig
 
 
@@ -277,6 +283,7 @@ def lyapunov_monitor(
     model : DeltaModel
         The nominal model (M_n, C_n, G_n).
     gains : Gains
+        The run's gains (K_p, K_d laws (13)-(14), lambda and H of (10)).
     t : array_like, shape (N,)
         Sample times [s].
     q, qd, tau : array_like, shape (N, 3)
@@ -289,10 +296,12 @@ def lyapunov_monitor(
         beta2, K_c, K_G, V_m, alpha, l_d, mu (e.g. :meth:`Bounds.values`) for (25); without
         them only V and Vdot are computed.
     label : str
+        Name of the run, shown in the figure and the tables.
 
     Returns
     -------
     LyapunovMonitor
+        V, its rates and the terms of (24)-(25) at each sample.
 
     Raises
     ------

@@ -22,7 +22,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from .config import check_number_fields, check_ranges, load_dataclass
+from .config import Record, check_number_fields, check_ranges, load_dataclass
 from .errors import ConfigError
 
 __all__ = ["DeltaParams", "load_params", "PAPER_ROBOT_FILE", "INERTIAL_PARAMETERS", "MASS_FIELDS", "lumped_masses", "SYMBOLS",
@@ -135,7 +135,7 @@ LUMPED: dict[str, tuple[str, str, str]] = {
 
 
 @dataclass(frozen=True)
-class DeltaParams:
+class DeltaParams(Record):
     """Geometric and inertial parameters of a Delta robot (SI units).
 
     Every field is validated on construction against its physically meaningful range
@@ -184,6 +184,7 @@ class DeltaParams:
         Returns
         -------
         DeltaParams
+            The robot of ``configs/paper_robot.toml``.
         """
         return load_params(PAPER_ROBOT_FILE)
 
@@ -194,10 +195,12 @@ class DeltaParams:
         Parameters
         ----------
         name : str
+            A field of :class:`DeltaParams`.
 
         Returns
         -------
         str
+            E.g. ``"m"``, ``"kg"``, ``"kg m^2"``; ``"-"`` for ratios.
         """
         return _UNITS[name]
 
@@ -238,6 +241,7 @@ class DeltaParams:
         Returns
         -------
         tuple[float, float, float]
+            m_nt [kg], I_b [kg m^2], m_g [kg].
         """
         return lumped_masses(
             self.plate_mass, self.payload_mass, self.upper_arm_mass, self.forearm_mass, self.elbow_mass,
@@ -265,28 +269,6 @@ class DeltaParams:
         """m_g [kg]: the arm's mass as gravity sees it at L_A, ``m_upper / 2 + m_elbow + share m_forearm``."""
         return float(self.inertial_vector()[2])
 
-    def replace(self, **changes: float) -> "DeltaParams":
-        """A copy with some fields changed (validated again).
-
-        Parameters
-        ----------
-        **changes : float
-
-        Returns
-        -------
-        DeltaParams
-        """
-        return dataclasses.replace(self, **changes)
-
-    def as_dict(self) -> dict[str, float]:
-        """The fields as a plain dict, in declaration order.
-
-        Returns
-        -------
-        dict[str, float]
-        """
-        return dataclasses.asdict(self)
-
 
 def load_params(path: str | Path) -> DeltaParams:
     """Read robot parameters from a TOML file with a ``[robot]`` table.
@@ -301,6 +283,7 @@ def load_params(path: str | Path) -> DeltaParams:
     Returns
     -------
     DeltaParams
+        The validated robot.
 
     Raises
     ------

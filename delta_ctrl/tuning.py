@@ -117,10 +117,12 @@ def decision_variables(spec: ControllerSpec) -> tuple[str, ...]:
     Parameters
     ----------
     spec : ControllerSpec
+        The law and its switching function.
 
     Returns
     -------
     tuple of str
+        Names of :class:`~delta_ctrl.gains.Gains` fields (and ``"phi"``).
     """
     if spec.law == "npd":
         names: tuple[str, ...] = _NPD
@@ -142,7 +144,9 @@ def search_hold(gains: Gains, spec: ControllerSpec) -> float:
     Parameters
     ----------
     gains : Gains
+        The candidate's gains (its lambda sets the hold).
     spec : ControllerSpec
+        The law (NPD's hold does not depend on lambda).
 
     Returns
     -------
@@ -163,6 +167,7 @@ def search_box(
     Parameters
     ----------
     spec : ControllerSpec
+        The law and its switching function.
     fixed : mapping
         Gains held at a value.
     bounds : mapping, optional
@@ -236,6 +241,7 @@ def plant_realisations(base: PlantSpec, mismatch: Mismatch, n: int, seed: int = 
     Returns
     -------
     list of PlantSpec
+        ``n`` plants sharing ``base``'s structure (no recompilation).
 
     Raises
     ------
@@ -300,6 +306,7 @@ class Evaluation:
         Returns
         -------
         dict
+            The gains, phi, ensemble means, peak command, feasibility and its reason.
         """
         return {"gains": self.gains.as_dict(), "boundary_layer": self.boundary_layer, **self.summary,
                 "peak_command": self.peak_command, "saturated_fraction": self.saturated_fraction,
@@ -425,6 +432,7 @@ class TuningProblem:
         Parameters
         ----------
         gains : Gains
+            The gains to place in the box.
         phi : float, optional
             Boundary layer (default the spec's).
 
@@ -473,6 +481,7 @@ class TuningProblem:
         Parameters
         ----------
         gains : Gains
+            The candidate.
 
         Returns
         -------
@@ -496,6 +505,7 @@ class TuningProblem:
         Parameters
         ----------
         gains : Gains, optional
+            The gains whose non-synthesised fields are kept.
         """
         from .certificate import DEFAULT_SYNTHESIS_MARGIN, synthesize
 
@@ -606,6 +616,7 @@ class TuningProblem:
         Parameters
         ----------
         gains : Gains
+            The candidate.
         phi : float, optional
             Boundary layer of sat/tanh (default the problem's).
         keep_runs : bool, optional
@@ -614,6 +625,7 @@ class TuningProblem:
         Returns
         -------
         Evaluation
+            Ensemble means of the verification ensemble, feasibility, and the runs if ``keep_runs``.
         """
         from .compare import protocol_runs
 
@@ -649,6 +661,7 @@ class TuningResult:
         Returns
         -------
         (ndarray, ndarray)
+            Evaluation counts and the best objective [m] after each, same length.
         """
         obj = np.array([e.objective if e.feasible else np.nan for e in self.history])
         best = np.fmin.accumulate(np.where(np.isnan(obj), np.inf, obj))
@@ -674,6 +687,7 @@ class TuningResult:
         Returns
         -------
         dict
+            Problem settings, the best gains, the verified rows, the search history.
         """
         p = self.problem
         it, best = self.convergence()
@@ -703,28 +717,32 @@ class TuningResult:
         Parameters
         ----------
         title : str, optional
+            Table title (default names the case, law and plant).
         """
         from .tables import Cell, Column, Table
 
-        cols = (Column("gains"), Column("RMSE", "mm", ".3f"), Column("95 % CI +-", "mm", ".3f"),
-                Column("max error", "mm", ".3f"), Column("peak commanded", "N m", ".3f"),
-                Column("RMS torque", "N m", ".3f"), Column("chattering", "N m/step", ".4f"),
-                Column("saturated", "%", ".2f"), Column("verdict"), Column("margin (15)", "%", "+.1f"),
-                Column("margin (16)", "%", "+.1f"), Column("margin (17)", "%", "+.1f"))
+        cols = (Column("gains"), Column("RMSE ± 95 %", "mm"), Column("max error", "mm", ".3f"),
+                Column("peak command", "N m", ".3f"), Column("RMS torque", "N m", ".3f"),
+                Column("chattering", "N m/step", ".4f"), Column("saturated", "%", ".2f"), Column("verdict"),
+                Column("margins (15) / (16) / (17)", "%"))
         tau_max = self.problem.tau_max
         rows = []
         for label, e in self.rows.items():
             if e.diverged:
-                rows.append((label, Cell("diverged", "fail"), *([""] * 10)))
+                rows.append((label, Cell("diverged", "fail"), *(["not run to the end"] * 5), Cell("diverged", "fail"),
+                             "not computed"))
                 continue
             s = e.summary
             m = e.margins or {}
             verdict = _verdict(e, tau_max)
-            rows.append((label, 1e3 * s["rmse"], 1e3 * s["rmse_ci95"], 1e3 * s["max_error"], e.peak_command,
-                         s["rms_torque_all"], s["chattering"], 100 * e.saturated_fraction,
-                         Cell(verdict, "ok" if verdict == "certified" else "fail"),
-                         *(100 * m[k] if k in m else "" for k in ("15", "16", "17"))))
-        notes = (f"peak commanded: the controller's torque before the actuators' limit tau_max = {tau_max:g} N m; "
+            margins = (" / ".join(f"{100 * m[k]:+.1f}" for k in ("15", "16", "17")) if all(k in m for k in
+                                                                                          ("15", "16", "17"))
+                       else "no certificate")
+            rows.append((label, Cell(f"{1e3 * s['rmse']:.3f} ± {1e3 * s['rmse_ci95']:.3f}", numeric=True),
+                         1e3 * s["max_error"], e.peak_command, s["rms_torque_all"], s["chattering"],
+                         100 * e.saturated_fraction, Cell(verdict, "ok" if verdict == "certified" else "fail"),
+                         Cell(margins, numeric=True)))
+        notes = (f"peak command: the controller's torque before the actuators' limit tau_max = {tau_max:g} N m; "
                  "saturated: share of samples and joints above it",
                  "margins: relative, (lhs - rhs) / rhs of (15)-(17) at the gains' lambda")
         return Table(cols, tuple(rows), title=title or "Tuned gains beside the paper's and the synthesised ones",
@@ -741,6 +759,7 @@ class TuningResult:
         Returns
         -------
         matplotlib.figure.Figure
+            The figure.
         """
         from .plotting import plot_tuning_convergence
 
@@ -757,6 +776,7 @@ class TuningResult:
         Returns
         -------
         matplotlib.figure.Figure
+            The figure.
         """
         from .plotting import plot_tuning_front
 
@@ -807,6 +827,7 @@ def tune(
     Parameters
     ----------
     problem : TuningProblem
+        What to tune, on which plant and ensemble (:func:`case_problem`).
     budget : int
         Candidate evaluations of the search (each over the search ensemble), >= 1.
     seed : int, optional
@@ -917,6 +938,7 @@ def table_rows(problem: TuningProblem, tuned: Mapping[str, tuple[Gains, float] |
     Parameters
     ----------
     problem : TuningProblem
+        The problem whose verification protocol runs.
     tuned : mapping
         Label (e.g. ``"tuned"``, ``"tuned-certified"``) to (gains, phi), or None to leave out.
     keep_runs : bool, optional
@@ -951,10 +973,15 @@ def case_problem(
     Parameters
     ----------
     case : {1, 2}
+        The paper's case.
     spec : ControllerSpec
+        The law to tune.
     plant : PlantSpec
+        The simulated plant of the search and the verification.
     model : DeltaModel, optional
+        The nominal model (default the paper's robot).
     time_law : {"paper", "optimal"}
+        The case's time law.
     certified : bool
         (15)-(17) as constraints.
     mismatch : Mismatch, optional
@@ -973,6 +1000,7 @@ def case_problem(
     Returns
     -------
     TuningProblem
+        Ready for :func:`tune`.
     """
     from .certificate import DEFAULT_CERTIFY_SAMPLES
     from .trajectory import case_trajectory
@@ -1003,6 +1031,7 @@ def gains_toml(gains: Gains, *, header: Sequence[str] = ()) -> str:
     Parameters
     ----------
     gains : Gains
+        The gains to write.
     header : sequence of str
         Comment lines (without ``#``).
 
@@ -1041,6 +1070,80 @@ def shipped_tuned_gains(case: int) -> dict[str, Gains]:
     return {label: load_gains(folder / name) for label, name in SHIPPED_TUNED.get(case, {}).items()}
 
 
+def verified_tuned(study: Any, case: int) -> tuple[TuningProblem, dict[str, Evaluation]]:
+    """The shipped tuned gains of ``case`` re-verified on the study's plant, with the paper's and the
+    synthesised gains (:func:`table_rows`, runs kept), computed once per study.
+
+    Parameters
+    ----------
+    study : DesignStudy
+        The report's study: its model, plant, case trajectory, certificate bounds and ensemble.
+    case : int
+        The paper's case, 1 or 2.
+
+    Returns
+    -------
+    (TuningProblem, dict of str to Evaluation)
+        The problem (NPD-SMC, sign, the case's bounds) and the verified rows by label
+        (``paper``, ``synthesised``, then the labels of :data:`SHIPPED_TUNED`).
+    """
+    key = ("tuning.verified_tuned", case)
+    if key not in study.results:
+        cs = study.cases[case]
+        bounds = cs.certificate.bounds
+        values = {k: v for k, v in bounds.values().items() if k != "alpha"}
+        traj = cs.trajectories["paper"]
+        problem = TuningProblem(study.model, study.plant, traj, ControllerSpec("npd-smc", "sign"),
+                                certificate=(values, np.asarray(traj.qd), np.asarray(traj.qdd)),
+                                search_ensemble=4, verify_ensemble=study.settings.ensemble)
+        shipped = shipped_tuned_gains(case)
+        rows = table_rows(problem, {label: (g, problem.spec.boundary_layer) for label, g in shipped.items()},
+                          keep_runs=True)
+        study.results[key] = (problem, rows)
+    return study.results[key]  # type: ignore[no-any-return]
+
+
+def tuned_summary(study: Any, case: int) -> dict[str, dict[str, Any]]:
+    """Each shipped tuned gains' figures beside the paper's gains, for the report's summary.
+
+    Parameters
+    ----------
+    study : DesignStudy
+    case : int
+        The paper's case, 1 or 2.
+
+    Returns
+    -------
+    dict
+        Label (``tuned``, ``tuned-certified``) to ``file``; ``rmse_mm`` and ``rmse_ci95_mm``
+        (95 % half-width of the mean over the encoder offsets), the paper gains' ``paper_rmse_mm``
+        and ``paper_rmse_ci95_mm`` under the same protocol; ``improvement`` (the paired mean
+        of ``100 (paper_j - tuned_j) / paper_j`` over realisation j [%]) and ``improvement_ci95``;
+        ``verdict`` (certified or not, or why not applicable), ``peak_command`` [N m],
+        ``diverged`` (None, or the message). Empty when no tuned gains are shipped for ``case``.
+    """
+    from .compare import mean_interval
+
+    problem, rows = verified_tuned(study, case)
+    paper = rows["paper"]
+    out: dict[str, dict[str, Any]] = {}
+    for label, name in SHIPPED_TUNED.get(case, {}).items():
+        e = rows.get(label)
+        if e is None:
+            continue
+        item: dict[str, Any] = {"file": name, "diverged": e.diverged, "verdict": _verdict(e, problem.tau_max),
+                                "peak_command": e.peak_command}
+        if e.diverged is None and paper.diverged is None:
+            a = np.array([r.metrics().rmse for r in e.runs])
+            b = np.array([r.metrics().rmse for r in paper.runs])
+            imp, hw = mean_interval(100.0 * (b - a) / b) if len(a) == len(b) and len(a) else (math.nan, math.nan)
+            item.update(rmse_mm=1e3 * e.summary["rmse"], rmse_ci95_mm=1e3 * e.summary["rmse_ci95"],
+                        paper_rmse_mm=1e3 * paper.summary["rmse"], paper_rmse_ci95_mm=1e3 * paper.summary["rmse_ci95"],
+                        improvement=imp, improvement_ci95=hw)
+        out[label] = item
+    return out
+
+
 def report_section(study: Any) -> list[Any]:
     """The report's "Tuned gains" section: per case the table, convergence, front and tracking errors.
 
@@ -1059,16 +1162,11 @@ def report_section(study: Any) -> list[Any]:
         "seed 0) with the comparison's protocol beside the paper's and the synthesised gains; the figures come "
         f"from a small tune of {REPORT_BUDGET} evaluations made for this report.")]
     for c, cs in study.cases.items():
-        bounds = cs.certificate.bounds
-        values = {k: v for k, v in bounds.values().items() if k != "alpha"}
         traj = cs.trajectories["paper"]
-        problem = TuningProblem(study.model, study.plant, traj, ControllerSpec("npd-smc", "sign"),
-                                certificate=(values, np.asarray(traj.qd), np.asarray(traj.qdd)),
-                                search_ensemble=4, verify_ensemble=study.settings.ensemble)
+        problem, rows = verified_tuned(study, c)
         small = tune(problem, REPORT_BUDGET, show_progress=False, start=[Gains.paper()], verify_top=1)
         shipped = shipped_tuned_gains(c)
-        small.rows = table_rows(problem, {label: (g, problem.spec.boundary_layer) for label, g in shipped.items()},
-                                keep_runs=True)
+        small.rows = dict(rows)
         out.append(Heading(f"Case {c}"))
         out.append(small.table(title=f"Case {c}: tuned gains beside the paper's and the synthesised ones "
                                      f"(plant '{study.plant.name}', {study.settings.ensemble} encoder offsets)"))
@@ -1077,13 +1175,16 @@ def report_section(study: Any) -> list[Any]:
                                       certificate=problem.certificate, certified=True)
             why = certified.certified_infeasible() or "no certified candidate was found"
             out.append(Paragraph(f"No certified tuning for case {c}: {why}.", "fail"))
-        runs = [small.rows[k].runs[0] for k in ("paper", "tuned") if k in small.rows and small.rows[k].runs]
+        shown = [k for k in ("paper", "tuned") if k in small.rows and small.rows[k].runs]
+        runs = [small.rows[k].runs[0] for k in shown]
+        names = {"paper": "NPD+SMC (sign), the paper's gains", "tuned": f"NPD+SMC (sign), tuned gains "
+                                                                        f"({SHIPPED_TUNED.get(c, {}).get('tuned', '')})"}
 
-        def errors(runs: list[Any] = runs, c: int = c) -> Any:
+        def errors(runs: list[Any] = runs, c: int = c, labels: tuple[str, ...] = tuple(names[k] for k in shown)) -> Any:
             from .plotting import plot_tracking_errors
 
             return plot_tracking_errors(runs, title=f"Case {c}: tracking errors, paper gains and tuned gains "
-                                                    "(first encoder offset)")
+                                                    "(first encoder offset)", labels=labels)
 
         out.append(Figure(errors, f"Case {c}: x, y, z tracking errors of NPD-SMC with the paper's gains and with "
                                   "the shipped tuned gains (the first realisation of the table's ensemble)."))

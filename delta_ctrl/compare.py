@@ -175,12 +175,12 @@ class Comparison:
         Parameters
         ----------
         law : str
-            "npd", "pd-smc" or "npd-smc".
+            ``"npd"``, ``"pd-smc"`` or ``"npd-smc"``.
 
         Returns
         -------
         dict[str, float]
-            Metric name to ensemble mean (SI units), plus rmse_std and rmse_ci95 [m].
+            Metric name to ensemble mean (SI units), plus ``rmse_std`` and ``rmse_ci95`` [m].
         """
         return dict(self._statistics[law])
 
@@ -195,7 +195,7 @@ class Comparison:
         Parameters
         ----------
         law : str
-            "npd", "pd-smc" or "npd-smc".
+            ``"npd"``, ``"pd-smc"`` or ``"npd-smc"``.
 
         Returns
         -------
@@ -244,7 +244,7 @@ class Comparison:
         Returns
         -------
         dict[str, dict[str, float]]
-            "npd" and "pd-smc" to ours, ours_ci95, paper_tables and paper_quoted [%].
+            ``"npd"`` and ``"pd-smc"`` to ``ours``, ``ours_ci95``, ``paper_tables`` and ``paper_quoted`` [%].
         """
         paper = {law: PAPER_TABLES[self.case][law][3] for law in CONTROL_LAWS}
         out = {}

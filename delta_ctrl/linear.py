@@ -215,7 +215,7 @@ class LinearPlant:
         Returns
         -------
         Any
-            A continuous control.StateSpace with 2n states, n inputs [N m] and 2n outputs [rad, rad/s].
+            A continuous ``control.StateSpace`` with 2n states, n inputs [N m] and 2n outputs [rad, rad/s].
         """
         import control as ct
 
@@ -317,7 +317,7 @@ class SensorChain:
         Returns
         -------
         float
-            The filter coefficient a in [0, 1) at period dt.
+            The filter coefficient a in [0, 1) at period ``dt``.
         """
         return filter_coefficient(self.filter_hz, dt)
 
@@ -327,7 +327,7 @@ class SensorChain:
         Returns
         -------
         str
-            Velocity estimate and delay in words, e.g. "filtered difference (f_c = 200 Hz), 1 sample delay".
+            E.g. ``"filtered difference (f_c 200 Hz), computation delay 1 sample(s)"``.
         """
         v = ("true velocity" if self.velocity == "true" else
              f"filtered difference (f_c {self.filter_hz:g} Hz)" if self.filter_hz else "plain difference")
@@ -363,7 +363,7 @@ class SampledLoop:
         Returns
         -------
         Any
-            A discrete control.StateSpace (period T) with n inputs and n outputs [N m].
+            A discrete ``control.StateSpace`` (period T) with n inputs and n outputs [N m].
         """
         import control as ct
 
@@ -375,7 +375,7 @@ class SampledLoop:
         Returns
         -------
         Any
-            A discrete control.StateSpace: n inputs [N m], 2n outputs (q [rad], qd [rad/s]).
+            A discrete ``control.StateSpace``: n inputs [N m], 2n outputs (q [rad], qd [rad/s]).
         """
         import control as ct
 
@@ -387,7 +387,7 @@ class SampledLoop:
         Returns
         -------
         Any
-            A discrete control.StateSpace from r [rad] to q [rad], n x n (unit DC gain when the loop tracks).
+            A discrete ``control.StateSpace`` from r [rad] to q [rad], n x n (unit DC gain when the loop tracks).
         """
         cl = self.closed_loop()
         return cl[list(range(self.n)), list(range(self.n))] * self.gains.kp
@@ -403,7 +403,7 @@ class SampledLoop:
         Returns
         -------
         Any
-            A discrete SISO control.StateSpace, the return ratio at that torque.
+            A discrete SISO ``control.StateSpace``, the return ratio at that torque.
         """
         import control as ct
 
@@ -449,7 +449,7 @@ def build_loop(plant: LinearPlant, gains: LinearGains, chain: SensorChain, dt: f
     Returns
     -------
     SampledLoop
-        The discrete loop at period dt.
+        The discrete loop at period ``dt``.
 
     Raises
     ------
@@ -727,7 +727,7 @@ def largest_stable_delay(plant: LinearPlant, gains: LinearGains, chain: SensorCh
     Returns
     -------
     int
-        Whole samples; limit when still stable there.
+        Whole samples; ``limit`` when still stable there.
     """
     d = -1
     for k in range(0, limit + 1):
@@ -849,7 +849,7 @@ def analyse_point(model: DeltaModel, plant: PlantSpec, gains: LinearGains, point
     Returns
     -------
     PointResult
-        The point's poles, least damping, spectral radius, joint margins and (with limits) T_max, delay_max.
+        The point's poles, least damping, spectral radius, joint margins and (with ``limits``) T_max, delay_max.
     """
     with single_blas_thread():
         return _analyse_point(model, plant, gains, point, dt, limits, margins, omega)
@@ -931,7 +931,7 @@ def operating_points(model: DeltaModel, kinds: Sequence[str], *, trajectory: Any
     Returns
     -------
     list of OperatingPoint
-        In the order of kinds, each named (e.g. "home", "corner 3", "argmax beta2").
+        In the order of ``kinds``, each named (e.g. ``"home"``, ``"corner 3"``, ``"argmax beta2"``).
 
     Raises
     ------
@@ -1055,7 +1055,7 @@ class LinearAnalysis:
         Returns
         -------
         dict[str, Any]
-            worst_point, worst_joint, its margins (gain, dB, phase [deg], delay [s], stability), the largest spectral radius, least damping, period_max [s] and delay_max [s, samples]; inf as None.
+            ``worst_point``, ``worst_joint``, its margins (gain, dB, phase [deg], delay [s], stability), the largest spectral radius, least damping, ``period_max`` [s] and ``delay_max`` [s, samples]; inf as None.
         """
         w = self.worst
         j = w.worst_joint

@@ -165,7 +165,7 @@ def save_figure(fig: Any, path: str | Path) -> Path:
     Returns
     -------
     Path
-        path as a :class:`~pathlib.Path`.
+        ``path`` as a :class:`~pathlib.Path`.
     """
     target = Path(path)
     fmt = target.suffix.lstrip(".") or "png"

@@ -167,7 +167,7 @@ class Reference:
         Parameters
         ----------
         traj : _TrajectoryLike
-            Anything with t (N,) [s], q (N, 3) [rad], qd (N, 3) [rad/s] and x (N, 3) [m], e.g. a :class:`~delta_ctrl.trajectory.Trajectory`.
+            Anything with ``t`` (N,) [s], ``q`` (N, 3) [rad], ``qd`` (N, 3) [rad/s] and ``x`` (N, 3) [m], e.g. a :class:`~delta_ctrl.trajectory.Trajectory`.
 
         Returns
         -------
@@ -191,7 +191,7 @@ class Reference:
         Returns
         -------
         Reference
-            The longer reference (self when the lead-in rounds to no sample).
+            The longer reference (``self`` when the lead-in rounds to no sample).
         """
         n0 = int(round(duration / self.dt))
         if duration < 0:
@@ -216,7 +216,7 @@ class Reference:
         x : array_like
             Plate position [m], 3 entries (must be reachable).
         duration : float
-            How long [s]; the reference has round(duration / dt) + 1 samples.
+            How long [s]; the reference has ``round(duration / dt) + 1`` samples.
         dt : float, optional
             Sample period [s] (default the control period, 1 ms).
 
@@ -291,7 +291,7 @@ class SimResult:
         Returns
         -------
         SimResult
-            The shorter run; info["from"] records t0.
+            The shorter run; ``info["from"]`` records ``t0``.
         """
         k = int(np.searchsorted(self.t, t0 - 1e-9 * max(1.0, abs(t0))))
         cut = {name: getattr(self, name)[k:] for name in ("t", "q", "qd", "tau", "x", "x_des", "q_des")}
@@ -362,7 +362,7 @@ class SimResult:
         Returns
         -------
         Path
-            path as a :class:`~pathlib.Path`.
+            ``path`` as a :class:`~pathlib.Path`.
         """
         arrays = dict(t=self.t, q=self.q, qd=self.qd, tau=self.tau, x=self.x, x_des=self.x_des,
                       q_des=self.q_des, errors=self.errors, law=self.controller.law,
@@ -985,7 +985,7 @@ class Simulator:
         Parameters
         ----------
         reference : Reference | _TrajectoryLike
-            The desired motion, sampled at dt.
+            The desired motion, sampled at ``dt``.
         gains : Gains
             The gains of the laws (10)-(14).
         spec : ControllerSpec, optional
@@ -1084,7 +1084,7 @@ def substep_study(
     plant : PlantSpec
         The simulated plant (a preset or a realisation).
     reference : Reference | _TrajectoryLike
-        The desired motion, sampled at dt.
+        The desired motion, sampled at ``dt``.
     gains : Gains
         The gains of the laws (10)-(14).
     specs : Sequence[ControllerSpec]
@@ -1099,7 +1099,7 @@ def substep_study(
     Returns
     -------
     list[dict[str, Any]]
-        One row per n: substeps, rmse (law to RMSE [m]) and max_rel_change against n/2 (None first).
+        One row per n: ``substeps``, ``rmse`` (law to RMSE [m]) and ``max_rel_change`` against n/2 (None first).
     """
     rows: list[dict[str, Any]] = []
     previous: list[float] | None = None

@@ -177,7 +177,7 @@ class TrajectorySummary:
         Returns
         -------
         dict[str, Any]
-            The CLI's keys (duration, peak_joint_speed, ...) and peaks.
+            The CLI's keys (``duration``, ``peak_joint_speed``, ...) and ``peaks``.
         """
         return {**{f.name: getattr(self, f.name) for f in fields(self) if f.name != "peaks"},
                 "peaks": dict(self.peaks)}
@@ -363,7 +363,7 @@ class Trajectory:
         Returns
         -------
         dict[str, ndarray]
-            Column name (t, x_x, ..., xdot_x, ..., tau_ff1, ...) to its (N,) samples in SI units.
+            Column name (``t``, ``x_x``, ..., ``xdot_x``, ..., ``tau_ff1``, ...) to its (N,) samples in SI units.
         """
         cols: dict[str, NDArray[np.float64]] = {"t": self.t, "s": self.s, "sd": self.sd, "sdd": self.sdd,
                                                 "sddd": self.sddd}
@@ -384,7 +384,7 @@ class Trajectory:
         Returns
         -------
         Path
-            path as a :class:`~pathlib.Path`.
+            ``path`` as a :class:`~pathlib.Path`.
         """
         cols = self.columns()
         data = np.column_stack(list(cols.values()))
@@ -403,7 +403,7 @@ class Trajectory:
         Returns
         -------
         Path
-            path as a :class:`~pathlib.Path`.
+            ``path`` as a :class:`~pathlib.Path`.
         """
         arrays = {k: getattr(self, k) for k in ("t", "x", "xdot", "xddot", "q", "qd", "qdd", "tau_ff", "s", "sd", "sdd", "sddd")}
         meta = {"dt": self.dt, "law": self.law, "accel_limit": self.accel_limit, "duration": self.duration,

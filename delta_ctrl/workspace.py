@@ -177,7 +177,7 @@ class CylinderRegion:
         Returns
         -------
         str
-            E.g. "cylinder r <= 0.15 m, z in [-0.47, -0.33] m".
+            E.g. ``"cylinder r <= 0.15 m, z in [-0.47, -0.33] m"``.
         """
         return f"cylinder r <= {self.radius:g} m, z in [{self.z_min:g}, {self.z_max:g}] m"
 
@@ -268,7 +268,7 @@ class BoxRegion:
         Returns
         -------
         ndarray
-            Shape (3,): p clipped to the box.
+            Shape (3,): ``p`` clipped to the box.
         """
         return np.clip(np.asarray(p, dtype=float), self.lower, self.upper)
 
@@ -461,7 +461,7 @@ class Workspace(Record):
         Returns
         -------
         casadi.SX
-            The joint angles [rad] (inverse kinematics, or p itself in joint space).
+            The joint angles [rad] (inverse kinematics, or ``p`` itself in joint space).
         """
         return model.functions.ik(p) if self.space == "cartesian" else p
 

@@ -202,11 +202,11 @@ class SweepAnalysis:
         Parameters
         ----------
         name : str
-            A column of the results table (e.g. "margin15", "saturation", "diverged", a parameter).
+            A column of the results table (e.g. ``"margin15"``, ``"saturation"``, ``"diverged"``, a parameter).
         case : int
             The paper's case, 1 or 2.
         law : str
-            The controller, "npd", "pd-smc" or "npd-smc".
+            The controller, ``"npd"``, ``"pd-smc"`` or ``"npd-smc"``.
 
         Returns
         -------
@@ -223,11 +223,11 @@ class SweepAnalysis:
         Parameters
         ----------
         name : str
-            "rmse" or "max_error".
+            ``"rmse"`` or ``"max_error"``.
         case : int
             The paper's case, 1 or 2.
         law : str
-            The controller, "npd", "pd-smc" or "npd-smc".
+            The controller, ``"npd"``, ``"pd-smc"`` or ``"npd-smc"``.
 
         Returns
         -------
@@ -246,12 +246,12 @@ class SweepAnalysis:
         case : int
             The paper's case, 1 or 2.
         law : str
-            The controller, "npd", "pd-smc" or "npd-smc".
+            The controller, ``"npd"``, ``"pd-smc"`` or ``"npd-smc"``.
 
         Returns
         -------
         dict[str, Any]
-            runs, failed, failure_rate and saturation_rate (each {"value", "ci"}), saturated_samples_mean, and per metric (rmse, max_error) the quantiles q05, q50, q95 [m] with intervals.
+            ``runs``, ``failed``, ``failure_rate`` and ``saturation_rate`` (each ``{"value", "ci"}``), ``saturated_samples_mean``, and per metric (``rmse``, ``max_error``) the quantiles ``q05``, ``q50``, ``q95`` [m] with intervals.
         """
         div = self.column("diverged", case, law)
         sat = self.column("saturation", case, law)
@@ -284,7 +284,7 @@ class SweepAnalysis:
         Returns
         -------
         dict[str, Any]
-            mean and median [m] with intervals, q05/q95 [m], relative_mean_percent, better_share and the number of pairs (runs that did not diverge).
+            ``mean`` and ``median`` [m] with intervals, ``q05``/``q95`` [m], ``relative_mean_percent``, ``better_share`` and the number of ``pairs`` (runs that did not diverge).
         """
         a, b = self.errors("rmse", case, law), self.errors("rmse", case, other)
         ok = np.isfinite(a) & np.isfinite(b)
@@ -315,7 +315,7 @@ class SweepAnalysis:
         Returns
         -------
         dict[str, Any]
-            paper (the order, best first), share with its interval, holds_in_most and npd_smc_best_share.
+            ``paper`` (the order, best first), ``share`` with its interval, ``holds_in_most`` and ``npd_smc_best_share``.
         """
         laws = [law for law in self.spec.controllers]
         paper = sorted(laws, key=lambda law: PAPER_TABLES[case][law][3])
@@ -335,9 +335,9 @@ class SweepAnalysis:
         case : int
             The paper's case, 1 or 2.
         law : str
-            The controller, "npd", "pd-smc" or "npd-smc".
+            The controller, ``"npd"``, ``"pd-smc"`` or ``"npd-smc"``.
         of : str, optional
-            "rmse", "max_error" or another column of the table.
+            ``"rmse"``, ``"max_error"`` or another column of the table.
 
         Returns
         -------
@@ -358,7 +358,7 @@ class SweepAnalysis:
         Returns
         -------
         dict[str, Any]
-            min, max, median of the margin [N m], certified_share with its interval, spearman_rmse per controller and the bounds used.
+            ``min``, ``max``, ``median`` of the margin [N m], ``certified_share`` with its interval, ``spearman_rmse`` per controller and the ``bounds`` used.
         """
         law0 = self.spec.controllers[0]
         m = self.column("margin15", case, law0)
@@ -632,7 +632,7 @@ def analyse(spec: SweepSpec, n: int, table: dict[str, NDArray[Any]],
     Returns
     -------
     SweepAnalysis
-        The statistics of the first n scenarios.
+        The statistics of the first ``n`` scenarios.
     """
     return SweepAnalysis(spec=spec, n=int(n), table=table, bounds=dict(bounds or {}))
 

@@ -64,6 +64,7 @@ __all__ = [
     "IntervalFunction",
     "IntervalResult",
     "MeanValueForm",
+    "interval_matmul",
     "SUPPORTED_OPS",
     "outward",
 ]
@@ -531,6 +532,27 @@ def _interval_mul(a_lo, a_hi, b_lo, b_hi):
         return _dn(np.nanmin(p, axis=0)), _up(np.nanmax(p, axis=0))
 
 
+def interval_matmul(a_lo: Arr, a_hi: Arr, b_lo: Arr, b_hi: Arr) -> tuple[Arr, Arr]:
+    """Enclosure of the products of stacks of interval matrices, (N, m, k) by (N, k, n), outward rounded.
+
+    Parameters
+    ----------
+    a_lo, a_hi : ndarray, shape (N, m, k)
+    b_lo, b_hi : ndarray, shape (N, k, n)
+
+    Returns
+    -------
+    lo, hi : ndarray, shape (N, m, n)
+        Every product of matrices taken entrywise from the two interval matrices lies within.
+    """
+    lo = np.zeros((a_lo.shape[0], a_lo.shape[1], b_lo.shape[2]))
+    hi = lo.copy()
+    for k in range(a_lo.shape[2]):
+        t_lo, t_hi = _interval_mul(a_lo[:, :, k:k + 1], a_hi[:, :, k:k + 1], b_lo[:, k:k + 1, :], b_hi[:, k:k + 1, :])
+        lo, hi = _dn(lo + t_lo), _up(hi + t_hi)
+    return lo, hi
+
+
 class MeanValueForm:
     """First-order (mean-value) enclosure of an SX Function with one box input.
 
@@ -583,9 +605,7 @@ class MeanValueForm:
         oh = list(others_hi)
         nat = self.f([X_lo, *ol], [X_hi, *oh], strict=False)
         ctr = self.f([c, *ol], [c, *oh], strict=False)
-        jr = self.jac([X_lo, *ol], [X_hi, *oh], strict=False)
-        J_lo = jr.lo[0].reshape(n, self.n_var, self.n_out).transpose(0, 2, 1)  # (N, out, var)
-        J_hi = jr.hi[0].reshape(n, self.n_var, self.n_out).transpose(0, 2, 1)
+        J_lo, J_hi, j_ok = self.jacobian(X_lo, X_hi, ol, oh)
         d_lo = _dn(X_lo - c)[:, None, :]
         d_hi = _up(X_hi - c)[:, None, :]
         t_lo, t_hi = _interval_mul(J_lo, J_hi, d_lo, d_hi)
@@ -595,7 +615,7 @@ class MeanValueForm:
         for j in range(self.n_var):
             s_lo = _dn(s_lo + t_lo[:, :, j])
             s_hi = _up(s_hi + t_hi[:, :, j])
-        mv_ok = jr.valid & ctr.valid
+        mv_ok = j_ok & ctr.valid
         lo_r = np.where(mv_ok[:, None], s_lo, -_INF)
         hi_r = np.where(mv_ok[:, None], s_hi, _INF)
         nat_lo = np.where(nat.valid[:, None], nat.lo[0], -_INF)
@@ -606,6 +626,31 @@ class MeanValueForm:
         mag = np.maximum(np.abs(J_lo), np.abs(J_hi))
         mag = np.where(mv_ok[:, None, None] & np.isfinite(mag), mag, np.inf)
         return lo_r, hi_r, valid, mag
+
+    def jacobian(self, lo: ArrayLike, hi: ArrayLike, others_lo: Sequence[ArrayLike] = (),
+                 others_hi: Sequence[ArrayLike] = ()) -> tuple[Arr, Arr, NDArray[np.bool_]]:
+        """Enclosure of the Jacobian (outputs by the box variable) over the boxes ``[lo, hi]``.
+
+        Parameters
+        ----------
+        lo, hi : array_like, shape (N, n_var)
+            The boxes of the first input.
+        others_lo, others_hi : sequence of array_like
+            The other inputs (points or boxes).
+
+        Returns
+        -------
+        J_lo, J_hi : ndarray, shape (N, n_out, n_var)
+        valid : ndarray of bool, shape (N,)
+            Boxes where the Jacobian has an enclosure.
+        """
+        X_lo = np.atleast_2d(np.asarray(lo, dtype=float))
+        X_hi = np.atleast_2d(np.asarray(hi, dtype=float))
+        n = X_lo.shape[0]
+        jr = self.jac([X_lo, *others_lo], [X_hi, *others_hi], strict=False)
+        J_lo = jr.lo[0].reshape(n, self.n_var, self.n_out).transpose(0, 2, 1)  # (N, out, var)
+        J_hi = jr.hi[0].reshape(n, self.n_var, self.n_out).transpose(0, 2, 1)
+        return J_lo, J_hi, jr.valid
 
     @staticmethod
     def contributions(mag: Arr, width: Arr) -> Arr:

@@ -54,6 +54,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .bounds import Bound, Bounds, BoundsEngine
 from .errors import ConfigError, WorkspaceError
+from .affine import AffineResult, MeanValueAffine
 from .interval import IntervalFunction, MeanValueForm
 from .model import DeltaModel
 from .tables import Column, Table
@@ -619,25 +620,142 @@ class RigorousEngine:
         return np.linalg.norm(self.model.batch("gravity", self._q_of(U), check=False), axis=1)
 
     # ------------------------------------------------------------ K_c (and mu)
+    def _coriolis_basis(self) -> Callable[[Arr, Arr], AffineResult]:
+        """Enclosures of ``C_m = C(q(u), e_m)``, m = 1..3 (27 outputs, column-major per m) over boxes of u.
+
+        The composite through the inverse kinematics as one expression of the workspace
+        coordinates u, enclosed by :class:`~delta_ctrl.affine.MeanValueAffine` (second-order
+        form: the Jacobian in affine arithmetic, so that the joint dependence of q and x on
+        u is kept). The result of each u box is cached: the branch-and-bound splits the
+        direction of v many times under one u box.
+        """
+        if "C3_u" in self._cache:
+            return self._cache["C3_u"]
+        f = self.model.functions
+        cart = self.workspace.space == "cartesian"
+        E = np.eye(3)
+        _, _, u, q = self.domain()
+        reg = self.workspace.region
+        x = (ca.vertcat(u[0] * ca.cos(u[1]), u[0] * ca.sin(u[1]), u[2])
+             if isinstance(reg, CylinderRegion) else u)
+        expr = ca.vertcat(*[ca.vec(f.coriolis_matrix_xq(q, x, ca.DM(E[:, m])) if cart
+                                   else f.coriolis_matrix(q, ca.DM(E[:, m]))) for m in range(3)])
+        mva = MeanValueAffine(ca.Function("C3_u", [u], [ca.cse(expr)]))
+        memo: dict[bytes, tuple[Arr, Arr, Arr, bool]] = {}
+
+        def enclose(lo: Arr, hi: Arr) -> AffineResult:
+            rows = np.ascontiguousarray(np.hstack([lo, hi]))
+            keys = [r.tobytes() for r in rows]
+            todo = [i for i, k in enumerate(keys) if k not in memo]
+            if todo:
+                uniq = list(dict.fromkeys(keys[i] for i in todo))
+                first = {k: i for i, k in reversed(list(enumerate(keys)))}
+                idx = np.array([first[k] for k in uniq])
+                res = mva(lo[idx], hi[idx])
+                if len(memo) > 400_000:
+                    memo.clear()
+                for j, k in enumerate(uniq):
+                    memo[k] = (res.c[j], res.C[j], res.e[j], bool(res.valid[j]), res.e_parts[j])
+            got = [memo[k] for k in keys]
+            return AffineResult(*(np.array([g[i] for g in got]) for i in range(5)))
+
+        self._cache["C3_u"] = enclose
+        return enclose
+
     @staticmethod
-    def _sphere(a: ca.SX) -> ca.SX:
-        return ca.vertcat(ca.cos(a[0]) * ca.cos(a[1]), ca.sin(a[0]) * ca.cos(a[1]), ca.sin(a[1]))
+    def _face_points(lo: Arr, hi: Arr) -> tuple[Arr, Arr]:
+        """The four corners (N, 4, 3) and the centre (N, 3) of the rectangles of face coordinates.
+
+        Columns 3, 4 of a box are the coordinates (a, b) on the face ``p_f = 1`` of the cube
+        [-1, 1]^3, column 5 the face f (0, 1, 2; degenerate, never split); the point is
+        ``p = e_f + a e_{f+1} + b e_{f+2}`` (indices mod 3).
+        """
+        f = np.rint(lo[:, 5]).astype(int)
+        n = len(lo)
+        ab = np.stack([np.stack([lo[:, 3], lo[:, 4]], 1), np.stack([lo[:, 3], hi[:, 4]], 1),
+                       np.stack([hi[:, 3], lo[:, 4]], 1), np.stack([hi[:, 3], hi[:, 4]], 1)], 1)  # (N, 4, 2)
+        abc = 0.5 * (lo[:, 3:5] + hi[:, 3:5])
+        idx = np.arange(n)
+        corners = np.zeros((n, 4, 3))
+        centre = np.zeros((n, 3))
+        corners[idx, :, f] = 1.0
+        corners[idx, :, (f + 1) % 3] = ab[:, :, 0]
+        corners[idx, :, (f + 2) % 3] = ab[:, :, 1]
+        centre[idx, f] = 1.0
+        centre[idx, (f + 1) % 3] = abc[:, 0]
+        centre[idx, (f + 2) % 3] = abc[:, 1]
+        return corners, centre
 
     def _coriolis_upper(self) -> BoxBound:
-        enc = self._two_stage("C_qx", self._expr("C"), 2)
+        """Upper bound of ``||C(q, v)||_2`` over boxes of (u, a, b, face), v = p / |p| (see :meth:`compute`)."""
+        aff = self._coriolis_basis()
+        vert = np.array([[sa, sb, sc] for sa in (-1.0, 1.0) for sb in (-1.0, 1.0) for sc in (-1.0, 1.0)])
 
         def upper(lo: Arr, hi: Arr) -> tuple[Arr, NDArray[np.bool_], Arr]:
-            c_lo, c_hi, ok, contrib = enc(lo, hi)
-            ub = np.full(len(lo), np.inf)
-            if ok.any():
-                ub[ok] = spectral_norm_upper(c_lo[ok].reshape(-1, 3, 3), c_hi[ok].reshape(-1, 3, 3))
+            n = len(lo)
+            res = aff(lo[:, :3], hi[:, :3])
+            ok = res.valid.copy()
+            ub = np.full(n, np.inf)
+            width = hi - lo
+            contrib = np.zeros((n, 6))
+            contrib[:, :3] = width[:, :3] * 1e300  # no enclosure of C_m: split the workspace box
+            if not ok.any():
+                return ub, ok, contrib
+            m = int(ok.sum())
+            # C_m = c_m + sum_j L_mj eps_j + [-e_m, e_m] entrywise; (N, m, row, col) and (N, m, row, col, j)
+            c0 = res.c[ok].reshape(m, 3, 3, 3).swapaxes(2, 3)
+            L = res.C[ok].reshape(m, 3, 3, 3, 3).swapaxes(2, 3)
+            e = res.e[ok].reshape(m, 3, 3, 3).swapaxes(2, 3)
+            corners, centre = self._face_points(lo[ok], hi[ok])
+            nc = centre / np.linalg.norm(centre, axis=1, keepdims=True) * (1.0 - 8 * _EPS)  # |n| < 1
+            s = np.einsum("njk,nk->nj", corners, nc)  # p_j . n  (>= 3/4 exactly; see compute)
+            s_err = 4 * _EPS * np.einsum("njk,nk->nj", np.abs(corners), np.abs(nc)) + 5e-324
+            s_lo, s_hi = np.nextafter(s - s_err, -np.inf), np.nextafter(s + s_err, np.inf)
+            # k_j = p_j / (p_j . n): the central projection of the corners onto the plane k . n = 1
+            k1, k2 = corners / s_hi[:, :, None], corners / s_lo[:, :, None]
+            k_lo = np.nextafter(np.minimum(k1, k2), -np.inf)
+            k_hi = np.nextafter(np.maximum(k1, k2), np.inf)
+            kc = 0.5 * (k_lo + k_hi)
+            kr = np.nextafter(np.maximum(k_hi - kc, kc - k_lo), np.inf)
+            mag = np.abs(c0) + np.abs(L).sum(axis=4)  # bound of |C_m| over the box (N, m, 3, 3)
+            # C(k_j) at vertex v of the noise cube: sum_m k_jm (c0_m + L_m v), within E_j of the
+            # true matrix; A (N, 8 [v], 4 [j], 3, 3)
+            A0 = kc @ c0.reshape(m, 3, 9)  # (N, 4, 9)
+            AL = (kc @ L.reshape(m, 3, 27)).reshape(m, 4, 9, 3) @ vert.T  # (N, 4, 9, 8)
+            A = (A0[..., None] + AL).transpose(0, 3, 1, 2).reshape(m, 8, 4, 3, 3)
+            E = (np.einsum("njm,nmab->njab", np.abs(kc), e) + np.einsum("njm,nmab->njab", kr, mag + e)
+                 + 16 * _EPS * np.einsum("njm,nmab->njab", np.abs(kc), mag))
+            E = np.nextafter(E * (1.0 + 16 * _EPS), np.inf)
+            S = np.swapaxes(A, 3, 4) @ A
+            lam = np.linalg.eigvalsh(S.reshape(-1, 3, 3))[:, -1].reshape(m, 8, 4)
+            normF2 = (A * A).sum(axis=(3, 4))
+            # ||A||_2 from the eigenvalues of the computed A^T A: its rounding (3.01 eps ||A||_F^2)
+            # and the eigensolver's error (64 n eps ||S||_F <= 192 eps ||A||_F^2)
+            sv = np.sqrt(np.nextafter(np.maximum(lam, 0.0) + 200 * _EPS * normF2, np.inf)) * (1.0 + 4 * _EPS)
+            e2 = np.minimum(np.sqrt((E * E).sum(axis=(2, 3))),
+                            np.sqrt(E.sum(axis=2).max(axis=2) * E.sum(axis=3).max(axis=2)))  # (N, 4)
+            bound = (sv + np.nextafter(e2, np.inf)[:, None, :] * (1.0 + 4 * _EPS)) * (1.0 + 4 * _EPS)
+            ub[ok] = np.nextafter(bound.max(axis=(1, 2)), np.inf)
+            # split: the error part (second order in the box) goes to the u_j of largest linear
+            # variation; the direction rectangle's excess (|k_j| - 1) to the wider of a, b
+            parts = res.e_parts[ok].sum(axis=1)  # (N, 3): the error term's share of each u_j
+            err_part = e2.max(axis=1)
+            cu = err_part[:, None] * parts / np.maximum(parts.sum(axis=1, keepdims=True), 1e-300)
+            kn = np.sqrt((kc * kc).sum(axis=2)).max(axis=1)
+            excess = ub[ok] * (kn - 1.0)
+            wab = width[ok, 3:5]
+            cab = excess[:, None] * wab**2 / np.maximum((wab**2).sum(axis=1, keepdims=True), 1e-300)
+            cc = np.zeros((m, 6))
+            cc[:, :3] = np.where(np.isfinite(cu), cu, width[ok, :3] * 1e300)
+            cc[:, 3:5] = cab
+            contrib[ok] = cc
             return ub, ok, contrib
 
         return upper
 
     def _coriolis_point(self, U: Arr) -> Arr:
-        a, b = U[:, 3], U[:, 4]
-        v = np.column_stack([np.cos(a) * np.cos(b), np.sin(a) * np.cos(b), np.sin(b)])
+        _, centre = self._face_points(U, U)
+        v = centre / np.linalg.norm(centre, axis=1, keepdims=True)
         C = self.model.batch("coriolis_matrix", self._q_of(U[:, :3]), v, check=False)
         return np.linalg.svd(C, compute_uv=False)[:, 0]
 
@@ -693,13 +811,16 @@ class RigorousEngine:
             method = "interval G (mean-value form), farthest corner of the interval vector"
         elif name == "K_c":
             upper, point = self._coriolis_upper(), self._coriolis_point
-            lo = np.concatenate([lo, [0.0, -math.pi / 2]])
-            hi = np.concatenate([hi, [math.pi, math.pi / 2]])
-            method = ("interval C(q, v), v on the half sphere; ||C||_2 <= ||C_c||_2 + "
-                      "sqrt(||D||_1 ||D||_inf)")
+            lo = np.array([np.concatenate([lo, [-1.0, -1.0, f]]) for f in range(3)])
+            hi = np.array([np.concatenate([hi, [1.0, 1.0, f]]) for f in range(3)])
+            method = ("C = sum_m v_m C_m, C_m enclosed by the chain-rule mean-value form in the workspace "
+                      "coordinates; v on three faces of the cube (||C(-v)|| = ||C(v)||), each face "
+                      "rectangle projected onto the tangent plane, ||C(v)|| <= max over its corners "
+                      "(convexity); ||C||_2 <= ||C_c||_2 + ||D||_2")
         else:
             raise ConfigError(f"no rigorous bound for {name!r}")
-        res = branch_and_bound(upper, point, lo, hi, best=init, tol=tol, max_boxes=max_boxes, progress=prog)
+        res = branch_and_bound(upper, point, lo, hi, best=init, tol=tol, max_boxes=max_boxes, progress=prog,
+                               batch=4 * _BATCH if name == "K_c" else _BATCH)
         if prog is not None:
             sys.stderr.write("\r" + " " * 70 + "\r")
         cert = res.certified

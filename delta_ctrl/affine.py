@@ -20,7 +20,7 @@ nonlinear remainders go into ``x_e``, and they are of the second order in the bo
 - ``a b = a0 b0 + sum (a0 b_j + b0 a_j) eps_j`` plus the quadratic part, whose diagonal
   ``sum a_j b_j eps_j^2 in [min(0, .), max(0, .)]`` is centred and the rest bounded by
   ``rad(a) rad(b) - sum |a_j b_j| / 2``;
-- a unary function f (sqrt, inv, sin, cos, exp, log, atan, asin, acos, tanh, sinh, powers)
+- a unary function f (sqrt, inv, sin, cos, exp, log, atan, asin, acos, tanh, sinh, cosh, powers)
   by the mean-value theorem about the centre c of the argument's range I:
   ``f(x) = f(c) + alpha (x - c) + (f'(xi) - alpha)(x - c)`` with ``alpha = f'(c)``, so the
   error grows by ``max |[f'](I) - alpha| rad(x)`` (f' enclosed over I in interval
@@ -204,13 +204,6 @@ def _affine_iv(k: float, m: float) -> Callable:
     return op
 
 
-def _cosh(a):
-    e1 = _iv._exp(a)
-    e2 = _iv._exp(_iv._neg(a)[:2])
-    lo, hi, _ = _iv._add(e1[:2], e2[:2])
-    return 0.5 * lo, 0.5 * hi, None
-
-
 _DERIV: dict[int, Callable] = {
     ca.OP_SQRT: _chain(_iv._sqrt, lambda a: _iv._div((0.5, 0.5), a)),
     ca.OP_INV: _chain(_iv._sq, _iv._inv, _iv._neg),
@@ -222,7 +215,8 @@ _DERIV: dict[int, Callable] = {
     ca.OP_ASIN: _chain(_iv._sq, _affine_iv(-1.0, 1.0), _iv._sqrt, _iv._inv),
     ca.OP_ACOS: _chain(_iv._sq, _affine_iv(-1.0, 1.0), _iv._sqrt, _iv._inv, _iv._neg),
     ca.OP_TANH: _chain(_iv._tanh, _iv._sq, _affine_iv(-1.0, 1.0)),
-    ca.OP_SINH: _cosh,
+    ca.OP_SINH: _iv._cosh,
+    ca.OP_COSH: _iv._sinh,
 }
 
 
@@ -286,6 +280,17 @@ class AffineFunction:
         outs_C = [np.zeros((n, k, K)) for k in self.nnz_out]
         outs_e = [np.zeros((n, k)) for k in self.nnz_out]
         valid = np.ones(n, dtype=bool)
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):  # NaN/inf mark invalid boxes below
+            self._walk(L, H, n, K, w, outs_c, outs_C, outs_e, valid)
+        results = []
+        for c, C, e in zip(outs_c, outs_C, outs_e):
+            e = np.where(valid[:, None] & np.isfinite(e) & np.all(np.isfinite(C), axis=2) & np.isfinite(c), e, _INF)
+            results.append(AffineResult(c, C, e, valid & np.all(np.isfinite(e), axis=1)))
+        return results
+
+    def _walk(self, L: list, H: list, n: int, K: int, w: list, outs_c: list, outs_C: list, outs_e: list,
+              valid: NDArray[np.bool_]) -> None:
+        """The instruction walk: fills the outputs and clears ``valid`` where a domain fails."""
         for op, ins, out, const in self.interval._prog:
             if op == ca.OP_CONST:
                 w[out[0]] = const
@@ -312,14 +317,9 @@ class AffineFunction:
                 continue
             res, bad = self._op(op, args, n, K)
             if bad is not None and np.any(bad):
-                valid &= ~bad
+                valid &= ~bad  # in place: the caller's array
                 res = _Form(np.where(bad, 0.0, res.c), np.where(bad, 0.0, res.C), np.where(bad, _INF, res.e))
             w[out[0]] = res
-        results = []
-        for c, C, e in zip(outs_c, outs_C, outs_e):
-            e = np.where(valid[:, None] & np.isfinite(e) & np.all(np.isfinite(C), axis=2) & np.isfinite(c), e, _INF)
-            results.append(AffineResult(c, C, e, valid & np.all(np.isfinite(e), axis=1)))
-        return results
 
     # ------------------------------------------------------------ operations
     @staticmethod
@@ -502,7 +502,7 @@ class MeanValueAffine:
         self.n_var = int(x.numel())
         self.n_out = int(out.numel())
         self.f = _iv.IntervalFunction(ca.Function(fn.name() + "_flat", [x], [out]))
-        self.jac = AffineFunction(ca.Function(fn.name() + "_jac", [x], [ca.cse(ca.vec(ca.jacobian(out, x)))]))
+        self.jac = AffineFunction(ca.Function(fn.name() + "_jac", [x], [ca.cse(ca.vec(ca.densify(ca.jacobian(out, x))))]))
 
     def __call__(self, lo: ArrayLike, hi: ArrayLike) -> AffineResult:
         """The enclosure over the boxes ``[lo, hi]`` (N, n_var).

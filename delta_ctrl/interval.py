@@ -243,6 +243,15 @@ _tanh = _monotone(np.tanh, lo_val=-1.0, hi_val=1.0)
 _sinh = _monotone(np.sinh)
 
 
+def _cosh(a):
+    """cosh: even, increasing in |x|; its minimum 1 at 0."""
+    m_lo = np.where((a[0] <= 0) & (a[1] >= 0), 0.0, np.minimum(np.abs(a[0]), np.abs(a[1])))
+    m_hi = np.maximum(np.abs(a[0]), np.abs(a[1]))
+    with np.errstate(over="ignore"):
+        lo, hi = np.cosh(m_lo), np.cosh(m_hi)
+    return np.maximum(_wdn(lo), 1.0), _wup(hi), None
+
+
 def _contains_critical(lo, hi, phase):
     """Whether [lo, hi] contains a point phase + 2 k pi (with a relative safety margin)."""
     margin = 1e-12 * (1.0 + np.maximum(np.abs(lo), np.abs(hi)))
@@ -328,6 +337,7 @@ _UNARY = {
     ca.OP_NEG: _neg, ca.OP_TWICE: _twice, ca.OP_SQ: _sq, ca.OP_SQRT: _sqrt, ca.OP_INV: _inv,
     ca.OP_FABS: _fabs, ca.OP_EXP: _exp, ca.OP_LOG: _log, ca.OP_SIN: _sin, ca.OP_COS: _cos,
     ca.OP_ATAN: _atan, ca.OP_ASIN: _asin, ca.OP_ACOS: _acos, ca.OP_TANH: _tanh, ca.OP_SINH: _sinh,
+    ca.OP_COSH: _cosh,
 }
 _BINARY = {
     ca.OP_ADD: _add, ca.OP_SUB: _sub, ca.OP_MUL: _mul, ca.OP_DIV: _div, ca.OP_FMIN: _fmin,

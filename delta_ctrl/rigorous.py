@@ -16,16 +16,28 @@ Jacobians):
   ``lambda_k(M) in [lambda_k(M_c) - rho(D), lambda_k(M_c) + rho(D)]`` with ``rho(D) <=
   ||D||_inf`` (D >= 0, Gershgorin), plus the error of LAPACK's symmetric eigensolver,
   bounded by ``64 n eps ||M_c||_F``;
-- ``K_c = max ||C(q, v)||_2`` over the workspace and unit v (C is linear in qd), with v on
-  the half sphere in spherical coordinates ``(phi, psi)`` (``||C(q, -v)|| = ||C(q, v)||``);
-  the stated norm bound is the triangle inequality ``||C||_2 <= ||C_c||_2 + ||D||_2`` with
-  ``||D||_2 <= sqrt(||D||_1 ||D||_inf)``, and the SVD error bounded as above;
+- ``K_c = max ||C(q, v)||_2`` over the workspace and unit v. C is linear in qd:
+  ``C(q, v) = sum_m v_m C_m(q)``, and each ``C_m`` is enclosed over a box of the workspace
+  coordinates u as one expression through the inverse kinematics by the second-order
+  form of :class:`~delta_ctrl.affine.MeanValueAffine` (the plain interval C, even through
+  the velocity relation, had no finite bound: the q and x dependences cancel, which boxes
+  of (q, x) forget). v runs over three faces of the cube (``||C(q, -v)|| = ||C(q, v)||``);
+  a rectangle of a face, projected from the origin onto the plane ``k . n = 1`` (n its
+  centre direction), is a quadrilateral whose cone holds every direction of the rectangle
+  scaled by ``v . n <= 1``, and ``||C(q, k)||`` is convex in k, so the maximum over the
+  rectangle is at most the largest over the four projected corners; likewise the linear
+  part in the noise symbols is maximal at a vertex of their cube. The stated norm bound:
+  ``||A + E||_2 <= ||A||_2 + ||E||_2`` for the error matrix, ``||A||_2`` from the
+  eigenvalues of the computed ``A^T A`` with the rounding of the product and the
+  eigensolver's error (``64 n eps ||S||_F``) added;
 - ``mu = K_c V_m`` exactly (``||C(q, qd)|| = ||qd|| ||C(q, qd/||qd||)||``), so its
   enclosure is the enclosure of K_c times V_m;
 - ``K_G = max ||G||``: the largest norm over the interval vector, ``sqrt(sum_i max(lo_i^2,
   hi_i^2))``;
-- ``l_d = max ||d||`` of eq. (3) is not enclosed yet (21 dimensions); a verdict that
-  needs it says so and is not "certified";
+- ``l_d = max ||d||`` of eq. (3): from the certified beta1, beta2 and K_c and the structure
+  of the model (M, C, G linear in the lumped masses, ``M = I_b 1 + m_nt J^T J``), term by
+  term (:meth:`RigorousEngine.disturbance_bound`): a finite certified bound, though not
+  within 2 % of the sampled value (the triangle inequality between its terms);
 - alpha of (9) is not a workspace bound: it is the trajectory's, and between the samples
   it is bounded from the time law's derivative limits (:func:`alpha_between_samples`).
 
@@ -63,6 +75,7 @@ from .workspace import CylinderRegion, JointBoxRegion, Workspace
 __all__ = [
     "DEFAULT_TOLERANCE",
     "DEFAULT_MAX_BOXES",
+    "MAX_BOXES_LIMIT",
     "RigorousBound",
     "RigorousBounds",
     "RigorousEngine",
@@ -80,9 +93,9 @@ Arr = NDArray[np.float64]
 DEFAULT_TOLERANCE = 0.02
 #: Default box budget of one bound.
 DEFAULT_MAX_BOXES = 400_000
-#: Default budget of K_c (and so mu): its enclosure does not reach the 2 % gap at any budget
-#: tried (the interval form of C = m_nt J^T Jdot widens too fast with the box), so it stops early.
-DEFAULT_MAX_BOXES_K_C = 20_000
+#: Largest box budget of one bound (``--max-boxes``): the open boxes are held in memory,
+#: about 300 bytes each for the 12 coordinates of l_d, and a budget of 1e7 is minutes of work.
+MAX_BOXES_LIMIT = 10_000_000
 _EPS = float(np.finfo(float).eps)
 _BATCH = 4096
 #: Relative slack on a certified value taken over one symmetry sector (see RigorousEngine).
@@ -208,7 +221,8 @@ def branch_and_bound(upper: BoxBound, point: Callable[[Arr], Arr], lo: ArrayLike
         Relative gap to reach: stop when no box has an upper bound above
         ``best + tol |best|``.
     max_boxes : int
-        Budget of boxes evaluated.
+        Budget of boxes evaluated, at most :data:`MAX_BOXES_LIMIT`; never exceeded (the last
+        round splits only as many boxes as the budget has left).
     min_width : float
         An invalid box narrower than this in every direction raises (the domain touches a
         singularity or an unreachable point).
@@ -232,8 +246,9 @@ def branch_and_bound(upper: BoxBound, point: Callable[[Arr], Arr], lo: ArrayLike
     """
     if not (0 < tol < 1):
         raise ConfigError(f"the tolerance must be in (0, 1), got {tol!r}")
-    if max_boxes < 1:
-        raise ConfigError(f"the box budget must be >= 1, got {max_boxes!r}")
+    if not 1 <= max_boxes <= MAX_BOXES_LIMIT:
+        raise ConfigError(f"the box budget must be in [1, {MAX_BOXES_LIMIT:.0e}] (the limit of boxes per bound), "
+                          f"got {max_boxes!r}")
     t0 = time.perf_counter()
     L = np.atleast_2d(np.asarray(lo, dtype=float))
     H = np.atleast_2d(np.asarray(hi, dtype=float))
@@ -253,9 +268,10 @@ def branch_and_bound(upper: BoxBound, point: Callable[[Arr], Arr], lo: ArrayLike
         if done.any():
             retired = max(retired, float(ub[done].max()))
             L, H, ub, contrib = L[~done], H[~done], ub[~done], contrib[~done]
-        if len(L) == 0 or boxes >= max_boxes:
+        left = (max_boxes - boxes) // 2  # each split adds two boxes
+        if len(L) == 0 or left < 1:
             break
-        order = np.argsort(-ub)[:batch]
+        order = np.argsort(-ub)[:min(batch, left)]
         rest = np.ones(len(L), dtype=bool)
         rest[order] = False
         Ls, Hs, Cs = L[order], H[order], contrib[order]
@@ -759,6 +775,97 @@ class RigorousEngine:
         C = self.model.batch("coriolis_matrix", self._q_of(U[:, :3]), v, check=False)
         return np.linalg.svd(C, compute_uv=False)[:, 0]
 
+    # ------------------------------------------------------------ l_d
+    def disturbance_bound(self, beta1: float, beta2: float, K_c: float, V_m: float) -> tuple[float, str]:
+        """A certified upper bound of l_d from certified bounds of beta1 (lower), beta2 and K_c (upper).
+
+        With the true robot's ``M_t qdd + h_t + w_f = tau`` (``h = C qd + G``,
+        ``w_f = b qd + c + w``) and the nominal's ``M_0 qdd + h_0 + d = tau`` (eq. (2)-(3)),
+        ``d = tau - M_0 qdd - h_0`` at ``qdd = M_t^-1 (tau - h_t - w_f)``, i.e. with
+        ``K = Delta M M_t^-1``::
+
+            d = K tau + (1 - K)(c + w + b qd) + (Delta G - K G_t) + (Delta C - K C_t) qd.
+
+        Codourey's model has ``M = I_b 1 + m_nt S`` (``S = J^T J``), ``C = m_nt J^T Jdot`` and
+        ``G = m_g g_a(q) + m_nt g J_3^T`` with ``g_a = -g L_A (cos q_i)``, all linear in the lumped
+        masses (m_nt, I_b, m_g). So ``K = phi(S)``, ``phi(lam) = (dI + dm lam) / (I_t + m_t lam)``:
+        ``|K|_2 = max |phi(lam_i)|`` over the eigenvalues of S, which lie in
+        ``[(beta1 - I_b) / m_nt, (beta2 - I_b) / m_nt]``; phi is monotone in lam (a Moebius map
+        with its pole at a negative lam) and increasing in dI and in dm (for lam >= 0), so
+        ``phi_max`` is the largest |phi| at the two ends of that range and the two extreme
+        corners of the lumped-mass box (each lumped mass is increasing in every mismatch
+        parameter). Then, with ``|tau| <= sqrt(3) tau_max``, ``|c| <= sqrt(3) f_c``,
+        ``|w| <= W``, ``|qd| <= V_m``, ``|J_3| <= |J| <= sqrt(lam_max)``,
+        ``|C(q, qd) qd| <= K_c V_m^2`` and ``C_t = (m_t / m_nt) C``::
+
+            l_d <= phi_max sqrt(3) tau_max + (1 + phi_max)(sqrt(3) f_c + W + b V_m)
+                   + |dm_g| g L_A sqrt(3) + |dm| g sqrt(lam_max)
+                   + phi_max (m_g,t g L_A sqrt(3) + m_t g sqrt(lam_max))
+                   + (|dm| + phi_max m_t) / m_nt K_c V_m^2
+
+        (the largest |dm|, |dm_g|, m_t, m_g,t over the box), raised by a relative 1e-12 for
+        rounding. The triangle inequality between the terms is the price of this form: it is
+        not within 2 % of the sampled l_d (see the note of :func:`rigorous_bounds`).
+
+        Parameters
+        ----------
+        beta1, beta2, K_c : float
+            Certified lower bound of beta1, upper bounds of beta2 and K_c.
+        V_m : float
+            The joint speed bound [rad/s].
+
+        Returns
+        -------
+        bound : float
+        terms : str
+            The terms, for the method line.
+
+        Raises
+        ------
+        ConfigError
+            For a mismatch with an acceleration bound (not the torque-limited form), or bounds
+            of beta1, beta2 that give no range of the eigenvalues of J^T J.
+        """
+        from .params import lumped_masses  # noqa: PLC0415
+
+        eng = self.engine
+        if not eng.torque_mode:
+            raise ConfigError("the certified l_d covers the torque-limited mismatch (no acceleration_bound) only")
+        mm = eng.mismatch
+        par = self.model.params
+        m0, I0, g0 = par.inertial_vector()
+        ends = []
+        for box in eng._box:
+            b = dict(zip(mm.parameter_names, box))
+            ends.append(np.array(lumped_masses(b["plate_mass"], b["payload_mass"], b["upper_arm_mass"],
+                                               b["forearm_mass"], b["elbow_mass"], b["motor_inertia"],
+                                               upper_arm_length=par.upper_arm_length, gear_ratio=par.gear_ratio,
+                                               share=par.forearm_elbow_share)))
+        lam_lo = max((beta1 - I0) / m0, 0.0)
+        lam_hi = (beta2 - I0) / m0
+        if not (math.isfinite(lam_hi) and lam_hi >= lam_lo):
+            raise ConfigError(f"no certified l_d: beta2 = {beta2!r} gives no range of J^T J")
+
+        def phi(lam: float, th: Arr) -> float:
+            return ((th[1] - I0) + (th[0] - m0) * lam) / (th[1] + th[0] * lam)
+
+        phi_max = max(abs(phi(lam, th)) for lam in (lam_lo, lam_hi) for th in ends)
+        dm = max(abs(th[0] - m0) for th in ends)
+        dmg = max(abs(th[2] - g0) for th in ends)
+        mt, mgt = max(th[0] for th in ends), max(th[2] for th in ends)
+        g, la, tl = par.gravity, par.upper_arm_length, par.torque_limit
+        fc, W, b = float(mm.coulomb_friction), float(mm.disturbance_bound), float(mm.viscous_friction)
+        r3 = math.sqrt(3.0)
+        ga, gn = g * la * r3, g * math.sqrt(lam_hi)
+        terms = {
+            "torque": phi_max * r3 * tl,
+            "friction, w_ext": (1.0 + phi_max) * (r3 * fc + W + b * V_m),
+            "gravity": dmg * ga + dm * gn + phi_max * (mgt * ga + mt * gn),
+            "Coriolis": (dm + phi_max * mt) / m0 * K_c * V_m * V_m,
+        }
+        bound = sum(terms.values()) * (1.0 + 1e-12)
+        return bound, ", ".join(f"{k} {v:.4g}" for k, v in terms.items()) + f" N m (phi_max = {phi_max:.4g})"
+
     # ------------------------------------------------------------ running one bound
     def compute(self, name: str, *, sampled: Bound | None = None, V_m: float | None = None,
                 tol: float = DEFAULT_TOLERANCE, max_boxes: int = DEFAULT_MAX_BOXES,
@@ -799,7 +906,7 @@ class RigorousEngine:
             return RigorousBound("mu", "max", best, cert, kc.boxes, kc.seconds, (cert - best) <= tol * best,
                                  tol, "K_c enclosure times V_m (C is linear in qd)")
         if name == "l_d":
-            raise ConfigError("l_d has no certified enclosure in this version (see RigorousBounds.notes)")
+            raise ConfigError("l_d is enclosed from beta1, beta2 and K_c: use rigorous_bounds (or disturbance_bound)")
         sense = "min" if name == "beta1" else "max"
         sign = -1.0 if sense == "min" else 1.0
         init = sign * sampled.value if sampled is not None else -math.inf
@@ -813,10 +920,11 @@ class RigorousEngine:
             upper, point = self._coriolis_upper(), self._coriolis_point
             lo = np.array([np.concatenate([lo, [-1.0, -1.0, f]]) for f in range(3)])
             hi = np.array([np.concatenate([hi, [1.0, 1.0, f]]) for f in range(3)])
-            method = ("C = sum_m v_m C_m, C_m enclosed by the chain-rule mean-value form in the workspace "
-                      "coordinates; v on three faces of the cube (||C(-v)|| = ||C(v)||), each face "
-                      "rectangle projected onto the tangent plane, ||C(v)|| <= max over its corners "
-                      "(convexity); ||C||_2 <= ||C_c||_2 + ||D||_2")
+            method = ("C = sum_m v_m C_m, C_m(q(u)) enclosed by the second-order mean-value form (Jacobian in "
+                      "affine arithmetic) over the workspace coordinates; v on three faces of the cube "
+                      "(||C(-v)|| = ||C(v)||), each face rectangle projected onto its centre's tangent plane, "
+                      "||C(v)|| <= max over its corners and the noise vertices (convexity); "
+                      "||A + E||_2 <= ||A||_2 + ||E||_2")
         else:
             raise ConfigError(f"no rigorous bound for {name!r}")
         res = branch_and_bound(upper, point, lo, hi, best=init, tol=tol, max_boxes=max_boxes, progress=prog,
@@ -885,8 +993,7 @@ def rigorous_bounds(bounds: Bounds, engine: BoundsEngine, *, names: Sequence[str
     tol : float
         Gap of each branch-and-bound.
     max_boxes : int, optional
-        Budget of each branch-and-bound (default :data:`DEFAULT_MAX_BOXES`, and
-        :data:`DEFAULT_MAX_BOXES_K_C` for K_c and mu).
+        Budget of each branch-and-bound (default :data:`DEFAULT_MAX_BOXES`).
     alpha_fine : (qd, qdd, h), optional
         The trajectory resampled at step h, for alpha between samples.
     show_progress : bool, optional
@@ -900,21 +1007,34 @@ def rigorous_bounds(bounds: Bounds, engine: BoundsEngine, *, names: Sequence[str
     show = sys.stderr.isatty() if show_progress is None else show_progress
     rig = RigorousEngine(engine)
     order = [n for n in ("beta1", "beta2", "K_c", "K_G", "mu") if bounds.get(n) is not None]
+    want_ld = bounds.l_d is not None and bounds.V_m is not None and (names is None or "l_d" in names)
     if names is not None:
         order = [n for n in order if n in names]
     notes = []
-    if bounds.l_d is not None:
-        notes.append("l_d: no certified enclosure in this version (21 dimensions: workspace, joint speed "
-                     "ball, six masses, torque, Coulomb and w_ext); a verdict that needs it is not certified")
     out: dict[str, RigorousBound] = {}
     V_m = bounds.V_m.value if bounds.V_m is not None else None
     if "mu" in order and "K_c" not in order:
         order.insert(order.index("mu"), "K_c")  # mu is K_c's enclosure times V_m
+    if want_ld:  # l_d is bounded from the enclosures of beta1, beta2 and K_c
+        order = [n for n in ("beta1", "beta2", "K_c") if n not in order] + order
     for n in order:
-        budget = max_boxes if max_boxes is not None else (
-            DEFAULT_MAX_BOXES_K_C if n in ("K_c", "mu") else DEFAULT_MAX_BOXES)
+        budget = max_boxes if max_boxes is not None else DEFAULT_MAX_BOXES
         out[n] = rig.compute(n, sampled=bounds.get(n), V_m=V_m, tol=tol, max_boxes=budget,
                              show_progress=show, K_c=out.get("K_c"))
+    if want_ld:
+        t1 = time.perf_counter()
+        b1, b2, kc = out["beta1"], out["beta2"], out["K_c"]
+        if all(math.isfinite(b.certified) for b in (b1, b2, kc)):
+            cert, terms = rig.disturbance_bound(b1.certified, b2.certified, kc.certified, V_m)
+            best = bounds.l_d.value
+            out["l_d"] = RigorousBound(
+                "l_d", "max", best, cert, 0, time.perf_counter() - t1, cert - best <= tol * best, tol,
+                "from the certified beta1, beta2, K_c and the structure of Codourey's model (triangle "
+                "inequality between the terms, see RigorousEngine.disturbance_bound): " + terms)
+            notes.append("l_d: its certified bound adds the torque, friction, gravity and Coriolis terms by the "
+                         "triangle inequality; the best point value is the sampled one (not within the gap)")
+        else:
+            notes.append("l_d: no certified bound (beta1, beta2 or K_c has no finite enclosure)")
     if names is not None:
         out = {k: v for k, v in out.items() if k in names}
     if bounds.alpha is not None and alpha_fine is not None and (names is None or "alpha" in names):

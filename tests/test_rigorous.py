@@ -14,7 +14,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from delta_ctrl.bounds import BoundsEngine, compute_bounds
+from delta_ctrl.bounds import BoundsEngine, compute_bounds, speed_bound
 from delta_ctrl.certificate import certify, inequalities
 from delta_ctrl.cli import main
 from delta_ctrl.errors import ConfigError
@@ -22,6 +22,7 @@ from delta_ctrl.gains import Gains
 from delta_ctrl.interval import MeanValueForm
 from delta_ctrl.model import DeltaModel
 from delta_ctrl.rigorous import (
+    MAX_BOXES_LIMIT,
     RigorousBound,
     RigorousBounds,
     RigorousEngine,
@@ -31,6 +32,7 @@ from delta_ctrl.rigorous import (
     rigorous_verdict,
     spectral_norm_upper,
 )
+from delta_ctrl.trajectory import case_trajectory
 from delta_ctrl.workspace import Workspace
 
 MODEL = DeltaModel()
@@ -152,13 +154,24 @@ def test_branch_and_bound_rejects_bad_settings() -> None:
         branch_and_bound(f, lambda P: P[:, 0], [0.0], [1.0], tol=0.0)
     with pytest.raises(ConfigError, match="budget"):
         branch_and_bound(f, lambda P: P[:, 0], [0.0], [1.0], max_boxes=0)
+    with pytest.raises(ConfigError, match="1e\\+07"):
+        branch_and_bound(f, lambda P: P[:, 0], [0.0], [1.0], max_boxes=MAX_BOXES_LIMIT + 1)
+
+
+def test_branch_and_bound_keeps_to_its_budget() -> None:
+    """A budget that stops the search is never exceeded (the last round splits only what it allows)."""
+    def f(lo, hi):  # an upper bound that never meets the tolerance: 2 on every box, max of x is 1
+        return np.full(len(lo), 2.0), np.ones(len(lo), bool), hi - lo
+    for budget in (1, 2, 1001, 5000):
+        res = branch_and_bound(f, lambda P: P[:, 0], [0.0], [1.0], tol=1e-9, max_boxes=budget, batch=512)
+        assert res.boxes <= budget and not res.converged
 
 
 def test_cli_certify_rigorous_json(capsys: pytest.CaptureFixture[str]) -> None:
     """certify --rigorous --json: certified and gap next to each sampled value; the verdict is the rigorous one."""
     code = main(["certify", "--case", "1", "--samples", "4096", "--rigorous", "--max-boxes", "3000", "--json"])
     doc = json.loads(capsys.readouterr().out)
-    for name in ("beta1", "beta2", "K_c", "K_G", "mu", "alpha"):
+    for name in ("beta1", "beta2", "K_c", "K_G", "mu", "alpha", "l_d"):
         entry = doc["bounds"][name]
         assert {"value", "certified", "gap"} <= set(entry), name
         side = -1 if name == "beta1" else 1
@@ -167,9 +180,57 @@ def test_cli_certify_rigorous_json(capsys: pytest.CaptureFixture[str]) -> None:
             continue
         assert side * entry["certified"] >= side * entry["value"] * (1 - 1e-12), name
     assert doc["rigorous"]["used"] == "certified"
-    assert doc["certified"] is False and code == 1  # l_d has no enclosure: never certified
-    assert "l_d" in doc["rigorous"]["missing"]
+    assert doc["certified"] is False and code == 1  # (15) fails with the paper's gains, or a bound is missing
+    for name in doc["rigorous"]["missing"]:  # missing only where no finite enclosure was found
+        assert doc["bounds"][name]["certified"] is None or not math.isfinite(doc["bounds"][name]["certified"])
     assert math.isfinite(doc["bounds"]["K_G"]["gap"])
+
+
+def test_cli_rejects_a_box_budget_beyond_the_limit(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["certify", "--rigorous", "--max-boxes", "2e7"])
+    assert exc.value.code == 2
+    assert "exceeds the limit of 1e+07 boxes per bound" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def coriolis_and_disturbance(engine: BoundsEngine) -> dict[str, RigorousBound | float]:
+    """K_c (tolerance 10 %), beta1, beta2 (20 %) enclosed, and l_d bounded from them; V_m of case 1.
+
+    Looser tolerances than the CLI's 2 % keep the test short: the enclosures are as
+    rigorous, only wider.
+    """
+    rig = RigorousEngine(engine)
+    sampled = engine.compute(["beta1", "beta2", "K_c"], 10**4, refine=False, show_progress=False)
+    out: dict[str, RigorousBound | float] = {
+        n: rig.compute(n, sampled=sampled[n], tol=0.1 if n == "K_c" else 0.2) for n in sampled}
+    traj = case_trajectory(1, model=MODEL)
+    out["V_m"] = speed_bound(engine.workspace, traj.qd).value
+    out["l_d"] = rig.disturbance_bound(out["beta1"].certified, out["beta2"].certified, out["K_c"].certified,
+                                       out["V_m"])[0]
+    return out
+
+
+def test_certified_K_c_holds_at_a_million_samples(engine: BoundsEngine, coriolis_and_disturbance) -> None:
+    """||C(q, v)||_2 <= certified K_c at 10^6 points of the whole cylinder and random unit v."""
+    kc = coriolis_and_disturbance["K_c"]
+    assert kc.converged and kc.gap <= 0.1
+    X = engine.workspace.sample(10**6, seed=5)
+    Q = MODEL.check_x_batch(X)
+    v = np.random.default_rng(5).normal(size=(10**6, 3))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    norms = np.linalg.svd(MODEL.batch("coriolis_matrix", Q, v, check=False), compute_uv=False)[:, 0]
+    assert norms.max() <= kc.certified
+    assert kc.best >= 0.9 * kc.certified  # and a point value within the tolerance
+
+
+def test_certified_l_d_holds_at_a_million_samples(engine: BoundsEngine, coriolis_and_disturbance) -> None:
+    """||d|| of eq. (3), through the engine's own expression of d, <= the certified l_d at 10^6 samples
+    (workspace, joint speed ball, mass vertices, torque and Coulomb vertices, w_ext on its sphere)."""
+    V = coriolis_and_disturbance["V_m"]
+    record, _ = engine.sample(["l_d"], 10**6, V_m=V, seed=3, show_progress=False)["l_d"]
+    assert record[-1][0] == str(10**6)
+    assert record[-1][1] <= coriolis_and_disturbance["l_d"]
 
 
 def test_cli_rejects_bad_rigorous_options(capsys: pytest.CaptureFixture[str]) -> None:

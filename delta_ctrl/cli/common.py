@@ -591,15 +591,25 @@ def add_rigorous_options(parser: argparse.ArgumentParser) -> None:
                              "the certified side")
     parser.add_argument("--tolerance", metavar="T", type=_fraction, default=None,
                         help="relative gap of --rigorous, e.g. 0.02 or 2%% (default 2%%)")
-    parser.add_argument("--max-boxes", metavar="N", type=positive_int, default=None,
-                        help="box budget of each bound of --rigorous (default 4e5; K_c and mu 2e4)")
+    parser.add_argument("--max-boxes", metavar="N", type=_box_budget, default=None,
+                        help="box budget of each bound of --rigorous (default 4e5; at most 1e7)")
     parser.add_argument("--rigorous-bounds", metavar="NAMES", type=_bound_names, default=None,
                         help="comma-separated bounds to enclose with --rigorous (default all: "
-                             "beta1,beta2,K_c,K_G,mu,alpha); the others count as not enclosed")
+                             "beta1,beta2,K_c,K_G,mu,alpha,l_d); the others count as not enclosed")
+
+
+def _box_budget(text: str) -> int:
+    from ..rigorous import MAX_BOXES_LIMIT  # noqa: PLC0415
+
+    n = positive_int(text)
+    if n > MAX_BOXES_LIMIT:
+        raise argparse.ArgumentTypeError(f"{text} exceeds the limit of {MAX_BOXES_LIMIT:.0e} boxes per bound "
+                                         "(the open boxes are held in memory)")
+    return n
 
 
 def _bound_names(text: str) -> tuple[str, ...]:
-    known = ("beta1", "beta2", "K_c", "K_G", "mu", "alpha")
+    known = ("beta1", "beta2", "K_c", "K_G", "mu", "alpha", "l_d")
     names = tuple(n.strip() for n in text.split(",") if n.strip())
     bad = [n for n in names if n not in known]
     if bad or not names:

@@ -5,15 +5,18 @@
    the bounds use), boxes per second, as a ratio measured in this run. ``pyinterval`` is not
    measured: it does not install on this Python (its ``crlibm`` dependency fails to build).
    mpmath is an optional dependency (``pip install mpmath``); without it that part is skipped.
-2. ``delta-ctrl certify --rigorous`` for case 1 and case 2: per bound the best point value,
-   the certified side, the gap, the boxes and the time, and whether the 2 % gap was reached
-   (goal: every gap <= 2 % in < 60 s per case on 2 cores).
+2. ``delta-ctrl certify --rigorous`` for case 1 and case 2 (its sampled part with 10^5
+   samples, then the rigorous one): per bound the best point value, the certified side, the
+   gap, the boxes and the time, and whether the 2 % gap was reached (met / NOT met); per
+   case whether every gap is <= 2 % in < 60 s in all (the goal, on 2 cores), with the load
+   average. Measure under the exclusive CPU lock.
 
 Run: ``python benchmarks/bench_rigorous.py`` (``--quick`` for a smaller box budget).
 """
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 
@@ -97,12 +100,20 @@ def case_study(case: int, max_boxes: int) -> None:
     fine = case_trajectory(case, model=model, dt=traj.dt / 20)
     rig = rigorous_bounds(cert.bounds, engine, max_boxes=max_boxes, alpha_fine=(fine.qd, fine.qdd, fine.dt),
                           show_progress=False)
-    print(f"\ncase {case}: sampled bounds {t_sampled:.1f} s, rigorous {rig.seconds:.1f} s "
-          f"(goal < 60 s with every gap <= 2 %)")
+    total = t_sampled + rig.seconds
+    print(f"\ncase {case}: sampled bounds {t_sampled:.1f} s, rigorous {rig.seconds:.1f} s, total {total:.1f} s "
+          f"(goal < 60 s with every gap <= 2 %); load average {os.getloadavg()[0]:.2f}")
     print(rig.text(cert.bounds.values()))
-    met = rig.all_converged and "l_d" in rig.bounds and rig.seconds < 60
-    print(f"every gap <= 2 % in < 60 s: {'met' if met else 'NOT met'}"
-          + ("" if "l_d" in rig.bounds else " (l_d has no certified enclosure)"))
+    for name, b in rig.bounds.items():
+        print(f"  {name:6s} {b.boxes:8d} boxes {b.seconds:7.2f} s  gap {100 * b.gap:7.3f} %  "
+              f"gap <= {100 * b.tolerance:g} %: {'met' if b.converged else 'NOT met'}")
+    missing = [n for n in ("beta1", "beta2", "K_c", "K_G", "mu", "alpha", "l_d") if n not in rig.bounds]
+    met = rig.all_converged and not missing and total < 60
+    print(f"case {case}: every gap <= 2 % in < 60 s: {'met' if met else 'NOT met'}"
+          + (f" (no enclosure: {', '.join(missing)})" if missing else "")
+          + ("" if rig.all_converged else " (gap above 2 %: "
+             + ", ".join(n for n, b in rig.bounds.items() if not b.converged) + ")")
+          + ("" if total < 60 else f" ({total:.0f} s)"))
 
 
 def main() -> None:

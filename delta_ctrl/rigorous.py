@@ -599,16 +599,55 @@ class RigorousEngine:
         return (lambda q, x, e: f.gravity_xq(q, x)) if cart else (lambda q, x, e: f.gravity(q))
 
     # ------------------------------------------------------------ beta1, beta2
+    def _composite(self, key: str, build: Callable[[ca.SX, ca.SX], ca.SX]) -> MeanValueAffine:
+        """:class:`~delta_ctrl.affine.MeanValueAffine` of ``build(q(u), p(u))``: the composite through the
+        inverse kinematics as one expression of the workspace coordinates u (cached)."""
+        if key not in self._cache:
+            _, _, u, q = self.domain()
+            reg = self.workspace.region
+            x = (ca.vertcat(u[0] * ca.cos(u[1]), u[0] * ca.sin(u[1]), u[2])
+                 if isinstance(reg, CylinderRegion) else u)
+            self._cache[key] = MeanValueAffine(ca.Function(key, [u], [ca.cse(build(q, x))]))
+        return self._cache[key]
+
     def _eig_upper(self, which: str) -> BoxBound:
-        enc = self._two_stage("M_qx", self._expr("M"), 0)
+        """-lambda_min (``which = "min"``) or lambda_max of M over boxes of u, from above.
+
+        M(q(u)) in the second-order form ``M_0 + sum_j L_j eps_j + R``, |R| <= E entrywise
+        (symmetrised: M is symmetric). lambda_min is concave and lambda_max convex in a
+        matrix, so over the cube of eps their extremes of the linear part lie at its eight
+        vertices; Weyl's inequality adds ``||E||_2 <= min(||E||_F, sqrt(||E||_1 ||E||_inf))``
+        and the eigensolver's error ``64 n eps ||M_v||_F``.
+        """
+        f = self.model.functions
+        cart = self.workspace.space == "cartesian"
+        mva = self._composite("M_u", lambda q, x: ca.vec(f.mass_matrix_xq(q, x) if cart else f.mass_matrix(q)))
+        vert = np.array([[sa, sb, sc] for sa in (-1.0, 1.0) for sb in (-1.0, 1.0) for sc in (-1.0, 1.0)])
 
         def upper(lo: Arr, hi: Arr) -> tuple[Arr, NDArray[np.bool_], Arr]:
-            e_lo, e_hi, ok, contrib = enc(lo, hi)
             n = len(lo)
+            res = mva(lo, hi)
+            ok = res.valid.copy()
             ub = np.full(n, np.inf)
-            if ok.any():
-                lmin, lmax = eig_enclosure(e_lo[ok].reshape(-1, 3, 3), e_hi[ok].reshape(-1, 3, 3))
-                ub[ok] = -lmin if which == "min" else lmax
+            contrib = np.where(ok[:, None], 0.0, (hi - lo) * 1e300)
+            if not ok.any():
+                return ub, ok, contrib
+            m = int(ok.sum())
+            M0 = res.c[ok].reshape(m, 3, 3).swapaxes(1, 2)
+            L = res.C[ok].reshape(m, 3, 3, 3).swapaxes(1, 2)  # (N, row, col, j)
+            E = res.e[ok].reshape(m, 3, 3).swapaxes(1, 2)
+            Mv = M0[:, None] + (L @ vert.T).transpose(0, 3, 1, 2)  # (N, 8, 3, 3)
+            Mv = 0.5 * (Mv + np.swapaxes(Mv, 2, 3))
+            E = 0.5 * (E + np.swapaxes(E, 1, 2))
+            ev = np.linalg.eigvalsh(Mv)  # (N, 8, 3)
+            err = 64.0 * 3 * _EPS * np.sqrt((Mv * Mv).sum(axis=(2, 3)))
+            e2 = np.minimum(np.sqrt((E * E).sum(axis=(1, 2))), np.sqrt(E.sum(axis=1).max(axis=1) * E.sum(axis=2).max(axis=1)))
+            slack = (np.nextafter(e2, np.inf)[:, None] + err) * (1.0 + 8 * _EPS)
+            if which == "min":
+                ub[ok] = np.nextafter((-(ev[:, :, 0] - slack)).max(axis=1), np.inf)
+            else:
+                ub[ok] = np.nextafter((ev[:, :, -1] + slack).max(axis=1), np.inf)
+            contrib[ok] = res.e_parts[ok].sum(axis=1) + 1e-3 * np.abs(L).sum(axis=(1, 2))
             return ub, ok, contrib
 
         return upper
@@ -912,7 +951,8 @@ class RigorousEngine:
         init = sign * sampled.value if sampled is not None else -math.inf
         if name in ("beta1", "beta2"):
             upper, point = self._eig_upper(sense), self._eig_point(sense)
-            method = "interval M (mean-value form), Weyl/Rohn eigenvalue bound, rho(D) <= ||D||_inf"
+            method = ("M(q(u)) in the second-order mean-value form (Jacobian in affine arithmetic); extreme "
+                      "eigenvalues of the linear part at the noise vertices (concave/convex), Weyl for the rest")
         elif name == "K_G":
             upper, point = self._gravity_upper(), self._gravity_point
             method = "interval G (mean-value form), farthest corner of the interval vector"

@@ -1185,33 +1185,34 @@ REPORT_MAX_BOXES = 60_000
 def report_section(study: Any) -> list[Any]:
     """The report's section: certified bounds next to the sampled ones, and the verdict on the certified side.
 
-    The cheap setting keeps ``make report`` short: beta2 and K_G (about 2 s together, one
-    computation for both cases, as they depend on the workspace only) and alpha per case
-    (resampled trajectory); beta1 (tens of seconds), K_c and mu (no 2 % gap within any
-    budget tried) and l_d (no enclosure) are left to ``delta-ctrl certify --rigorous``. The
-    verdict uses the certified side, so it cannot be "certified" while a bound lacks an
-    enclosure: it says which.
+    The cheap setting keeps ``make report`` short: beta1, beta2 and K_G (about 2 s together,
+    one computation for both cases, as they depend on the workspace only) and alpha per case
+    (resampled trajectory); K_c, mu and l_d (K_c's branch-and-bound takes about a minute;
+    mu and l_d follow from it) are left to ``delta-ctrl certify --rigorous``. The verdict
+    uses the certified side, so it cannot be "certified" while a bound lacks an enclosure:
+    it says which.
     """
     from .tables import Heading, Paragraph  # noqa: PLC0415
     from .trajectory import case_trajectory  # noqa: PLC0415
 
     out: list[Any] = [Paragraph(
         "The sampled bounds estimate a maximum from below (beta1's minimum from above). Here the bounds are "
-        "enclosed by interval branch-and-bound over the model's CasADi graph (outward rounding, mean-value form, "
-        "gap 2 %), and the verdict uses the certified side. The report computes the cheap ones (beta2, K_G, alpha); "
-        "'delta-ctrl certify --rigorous' computes all it can.")]
+        "enclosed by branch-and-bound over the model's CasADi graph (outward-rounded interval and affine "
+        "arithmetic, second-order mean-value forms, gap 2 %), and the verdict uses the certified side. The report "
+        "computes the quick ones (beta1, beta2, K_G, alpha); 'delta-ctrl certify --rigorous' computes every one, "
+        "K_c, mu and l_d included (K_c's branch-and-bound takes about a minute).")]
     shared: RigorousBounds | None = None
     for c, cs in study.cases.items():
         b = cs.certificate.bounds
         if shared is None:
-            shared = rigorous_bounds(b, study.engine, names=("beta2", "K_G"), max_boxes=REPORT_MAX_BOXES,
+            shared = rigorous_bounds(b, study.engine, names=("beta1", "beta2", "K_G"), max_boxes=REPORT_MAX_BOXES,
                                      show_progress=False)
         fine = case_trajectory(c, model=study.model, dt=cs.trajectories["paper"].dt / 20
                                if "paper" in cs.trajectories else 5e-5)
         alpha = rigorous_bounds(b, study.engine, names=("alpha",), alpha_fine=(fine.qd, fine.qdd, fine.dt),
                                 show_progress=False)
         rig = RigorousBounds({**shared.bounds, **alpha.bounds}, shared.tolerance, shared.seconds + alpha.seconds,
-                             ("beta1, K_c, mu: computed by 'delta-ctrl certify --rigorous' only (not in the report)",
+                             ("K_c, mu, l_d: computed by 'delta-ctrl certify --rigorous' only (not in the report)",
                               *shared.notes))
         verdict = rigorous_verdict(cs.certificate.gains, b.values(), rig)
         out += [Heading(f"Case {c}"), rig.table(b.values()),

@@ -252,8 +252,8 @@ def test_sampled_data_margins(linear_runs: dict[str, dict[str, Any]]) -> None:
 # ---------------------------------------------------------------------- certified bounds (issue 13)
 @pytest.fixture(scope="module")
 def rigorous() -> dict[int, dict[str, Any]]:
-    """``certify --case N --rigorous`` for the bounds the README quotes (beta1, beta2, K_G depend on the
-    workspace only: case 1; alpha of both cases). About 30 s, beta1's branch-and-bound most of it."""
+    """``certify --case N --rigorous`` for the quick bounds the README quotes (beta1, beta2, K_G depend on
+    the workspace only: case 1; alpha of both cases). A few seconds."""
     names = {1: "beta1,beta2,K_G,alpha", 2: "alpha"}
     return {c: command_json(["certify", "--case", str(c), "--samples", SAMPLES, "--rigorous", "--rigorous-bounds",
                              names[c]], expect=1) for c in (1, 2)}
@@ -264,13 +264,34 @@ def test_certified_bounds(rigorous: dict[int, dict[str, Any]]) -> None:
     check("certified upper bounds β₂ ≤ {} kg m² and K_G ≤ {} N m (gaps {} % and {} %)",
           [b1["beta2"]["certified"], b1["K_G"]["certified"], _pct(b1["beta2"]["gap"]), _pct(b1["K_G"]["gap"])])
     check("α ≤ {} rad/s² (case 1) and {} rad/s² (case 2)", [b1["alpha"]["certified"], b2["alpha"]["certified"]])
-    check("certified lower bound β₁ ≥ {} kg m² (gap {} %", [b1["beta1"]["certified"], _pct(b1["beta1"]["gap"])])
-    check("gap {} %, after {} boxes)", [_pct(b1["beta1"]["gap"]), b1["beta1"]["boxes"]])
-    from delta_ctrl.rigorous import DEFAULT_MAX_BOXES_K_C  # noqa: PLC0415
+    check("certified lower bound β₁ ≥ {} kg m² (gap {} %, after {} boxes)",
+          [b1["beta1"]["certified"], _pct(b1["beta1"]["gap"]), b1["beta1"]["boxes"]])
+    from delta_ctrl.rigorous import MAX_BOXES_LIMIT  # noqa: PLC0415
 
-    check("the branch-and-bound stops at {} boxes and says so", [DEFAULT_MAX_BOXES_K_C])
-    i15 = rigorous[1]["rigorous"]["inequalities"][0]
-    check("the paper's gains fail (15) by {} N m (−{} %) in case 1", [-i15["margin"], -_pct(i15["relative_margin"])])
+    check("`--max-boxes` is at most {} per bound", [MAX_BOXES_LIMIT])
+
+
+@pytest.fixture(scope="module")
+def rigorous_all() -> dict[int, dict[str, Any]]:
+    """``certify --case N --rigorous`` with every bound (K_c's branch-and-bound: a minute per case)."""
+    return {c: command_json(["certify", "--case", str(c), "--samples", SAMPLES, "--rigorous"], expect=1)
+            for c in (1, 2)}
+
+
+@pytest.mark.slow
+def test_certified_coriolis_disturbance_and_verdicts(rigorous_all: dict[int, dict[str, Any]]) -> None:
+    b1, b2 = rigorous_all[1]["bounds"], rigorous_all[2]["bounds"]
+    check("K_c ≤ {} kg m² (gap {} %, after {} boxes), so μ = K_c V_m ≤ {} N m s/rad",
+          [b1["K_c"]["certified"], _pct(b1["K_c"]["gap"]), b1["K_c"]["boxes"], b1["mu"]["certified"]])
+    check("(case 1) and {} N m s/rad (case 2);", [b2["mu"]["certified"]])
+    check("l_d ≤ {} N m (case 1) and {} N m (case 2)", [b1["l_d"]["certified"], b2["l_d"]["certified"]])
+    check("but {} % above the sampled {} N m", [_pct(b1["l_d"]["gap"]), b1["l_d"]["value"]])
+    assert not b1["l_d"]["converged"] and not b2["l_d"]["converged"]  # "not within 2 %"
+    i1 = rigorous_all[1]["rigorous"]["inequalities"][0]
+    i2 = rigorous_all[2]["rigorous"]["inequalities"][0]
+    check("the paper's gains fail (15) by {} N m (−{} %)", [-i1["margin"], -_pct(i1["relative_margin"])])
+    check("in case 1 and by {} N m (−{} %) in case 2", [-i2["margin"], -_pct(i2["relative_margin"])])
+    assert rigorous_all[1]["rigorous"]["missing"] == [] and rigorous_all[2]["rigorous"]["missing"] == []
 
 
 # ---------------------------------------------------------------------- tuning

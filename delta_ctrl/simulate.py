@@ -67,7 +67,8 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .controllers import CONTROL_LAWS, PARAMETER_NAMES, SWITCHES, ControllerSpec, control_torque, parameter_vector
+from .controllers import (CONTROL_LAWS, PARAMETER_NAMES, SWITCHES, ControllerSpec, control_torque, parameter_vector,
+                          tracking_errors)
 from .errors import ConfigError, SimulationError
 from .gains import Gains
 from .fileio import atomic_write
@@ -166,10 +167,12 @@ class Reference:
         Parameters
         ----------
         traj : _TrajectoryLike
+            Anything with t (N,) [s], q (N, 3) [rad], qd (N, 3) [rad/s] and x (N, 3) [m], e.g. a :class:`~delta_ctrl.trajectory.Trajectory`.
 
         Returns
         -------
         Reference
+            The same samples as float arrays.
         """
         return cls(np.asarray(traj.t, float), np.asarray(traj.q, float),
                    np.asarray(traj.qd, float), np.asarray(traj.x, float))
@@ -183,10 +186,12 @@ class Reference:
         Parameters
         ----------
         duration : float
+            Length of the hold [s], >= 0 (rounded to whole periods).
 
         Returns
         -------
         Reference
+            The longer reference (self when the lead-in rounds to no sample).
         """
         n0 = int(round(duration / self.dt))
         if duration < 0:
@@ -209,12 +214,16 @@ class Reference:
         model : DeltaModel
             The robot's model.
         x : array_like
+            Plate position [m], 3 entries (must be reachable).
         duration : float
+            How long [s]; the reference has round(duration / dt) + 1 samples.
         dt : float, optional
+            Sample period [s] (default the control period, 1 ms).
 
         Returns
         -------
         Reference
+            Constant q and x, zero speed, times from 0.
         """
         q = model.ik(x)
         n = int(round(duration / dt)) + 1
@@ -254,6 +263,12 @@ class SimResult:
     """(N, 3) the controller's torque at t_k before the actuators' limit [N m] (equal to
     :attr:`tau` without saturation and delay); its peak against tau_max says whether the
     gains ask for more than the robot can give."""
+    end_state: NDArray[np.float64] | None = None
+    """(15,) the closed loop's whole state after the last sample: q, q dot, the previous
+    encoder reading, the velocity estimate and the torque computed at the last sample (applied
+    next, with a one-sample delay). A run of the next samples started from it
+    (``Simulator.run_many(..., initial_states=[r.end_state])``) continues this run exactly:
+    the same compiled step on the same numbers, bit for bit."""
 
     @property
     def errors(self) -> NDArray[np.float64]:
@@ -271,16 +286,19 @@ class SimResult:
         Parameters
         ----------
         t0 : float
+            Start time [s] of the part kept (samples at or after it, within rounding).
 
         Returns
         -------
         SimResult
+            The shorter run; info["from"] records t0.
         """
         k = int(np.searchsorted(self.t, t0 - 1e-9 * max(1.0, abs(t0))))
         cut = {name: getattr(self, name)[k:] for name in ("t", "q", "qd", "tau", "x", "x_des", "q_des")}
         return SimResult(**cut, controller=self.controller, plant=self.plant, gains=self.gains,
                          info={**self.info, "from": float(t0)},
-                         tau_command=None if self.tau_command is None else self.tau_command[k:])
+                         tau_command=None if self.tau_command is None else self.tau_command[k:],
+                         end_state=self.end_state)
 
     def lyapunov(self, model: DeltaModel, qd_des: ArrayLike, qdd_des: ArrayLike, *,
                  bound_values: Mapping[str, float] | None = None) -> "LyapunovMonitor":
@@ -298,6 +316,7 @@ class SimResult:
         Returns
         -------
         LyapunovMonitor
+            V, its rates and the terms of (24)-(25) at each sample of the run.
         """
         from .lyapunov import lyapunov_monitor  # noqa: PLC0415
 
@@ -311,6 +330,7 @@ class SimResult:
         Returns
         -------
         Metrics
+            The run's figures in SI units (m, N m).
         """
         return tracking_metrics(self.x, self.x_des, self.tau)
 
@@ -325,6 +345,7 @@ class SimResult:
         Returns
         -------
         Any
+            The matplotlib figure.
         """
         from .plotting import plot_simulation
 
@@ -336,10 +357,12 @@ class SimResult:
         Parameters
         ----------
         path : str | Path
+            The file to write (replaced atomically if it exists).
 
         Returns
         -------
         Path
+            path as a :class:`~pathlib.Path`.
         """
         arrays = dict(t=self.t, q=self.q, qd=self.qd, tau=self.tau, x=self.x, x_des=self.x_des,
                       q_des=self.q_des, errors=self.errors, law=self.controller.law,
@@ -433,7 +456,7 @@ class Simulator:
         else:
             a = plant_p["filter_coefficient"]
             v = a * v_prev + (1.0 - a) * (qm - qm_prev) / dt
-        e, ed = q_d - qm, qd_d - v
+        e, ed = tracking_errors(q_d, qm, qd_d, v)
         tau_c = 0
         for k, (law, sw) in enumerate(_COMBOS):
             tau_c = tau_c + select[k] * control_torque(ControllerSpec(law, sw), e, ed, gains_p)
@@ -546,11 +569,14 @@ class Simulator:
         spec : ControllerSpec
             The law and its switching function.
         encoder_offset : array_like, optional
+            Where the encoder's counts lie [rad], 3 entries (default zeros).
         plant : PlantSpec, optional
+            A realisation of the simulator's plant structure (default the simulator's plant).
 
         Returns
         -------
         ndarray
+            1-d: gains and phi (13), the law selection, the offsets (3), then the plant vector.
         """
         return np.concatenate([self._control_vector(gains, spec, encoder_offset), self.plant_vector(plant)])
 
@@ -572,12 +598,16 @@ class Simulator:
         Parameters
         ----------
         reference : Reference
+            The run's reference; the state starts at its first sample.
         encoder_offset : array_like, optional
+            Where the encoder's counts lie [rad], 3 entries (default zeros).
         plant : PlantSpec, optional
+            Its encoder resolution (default the simulator's plant).
 
         Returns
         -------
         ndarray
+            Shape (15,): q [rad], qd [rad/s], the encoder reading q_m [rad], the velocity estimate [rad/s], the held torque (zeros) [N m].
         """
         q0, qd0 = reference.q[0], reference.qd[0]
         offset = np.zeros(3) if encoder_offset is None else np.asarray(encoder_offset, dtype=float)
@@ -591,12 +621,14 @@ class Simulator:
         Parameters
         ----------
         n : int
+            Number of offsets.
         seed : int, optional
             Seed of the random (or scrambled Sobol) draws.
 
         Returns
         -------
         ndarray
+            Shape (n, 3) [rad].
         """
         rng = np.random.default_rng(seed)
         return rng.uniform(0.0, 1.0, (n, 3)) * self.plant.encoder_resolution
@@ -646,6 +678,7 @@ class Simulator:
         Returns
         -------
         SimResult
+            The run sampled at the control period: q, qd, tau, x and the reference.
 
         Raises
         ------
@@ -677,31 +710,24 @@ class Simulator:
 
         Parameters
         ----------
-        reference : Reference | _TrajectoryLike
+        reference : Reference or Trajectory
+            The desired motion, sampled at ``dt``.
         gains : Gains
-            The gains of the laws (10)-(14).
-        specs : Sequence[ControllerSpec]
-        n : int, optional
-        seed : int, optional
-            Seed of the random (or scrambled Sobol) draws.
+            The gains of the laws (10)-(14), the same for every run.
+        specs : sequence of ControllerSpec
+            The controllers (law, switching function, phi) to run.
+        n : int
+            Realisations per controller (1 with an exact sensor).
+        seed : int
+            Seed of the encoder offsets.
+        check : bool
+            Raise on a diverging run (default); else mark it (:meth:`run_many`).
 
         Returns
         -------
         list of list of SimResult
             ``result[k][j]``: controller ``specs[k]``, realisation j; all realisations of all
             controllers run in one batched call.
-
-        Parameters
-        ----------
-        reference : Reference or Trajectory
-        gains : Gains
-        specs : sequence of ControllerSpec
-        n : int
-            Realisations per controller.
-        seed : int
-            Seed of the encoder offsets.
-        check : bool
-            Raise on a diverging run (default); else mark it (:meth:`run_many`).
         """
         if n < 1:
             raise ConfigError(f"an ensemble needs n >= 1 runs, got {n}")
@@ -720,6 +746,7 @@ class Simulator:
         disturbances: Sequence[ArrayLike | None] | None = None,
         encoder_offsets: Sequence[ArrayLike | None] | None = None,
         plants: Sequence[PlantSpec] | None = None,
+        initial_states: Sequence[ArrayLike | None] | None = None,
         check: bool = True,
     ) -> list[SimResult]:
         """Simulate several runs on the same reference at once, in one mapped call.
@@ -730,14 +757,21 @@ class Simulator:
         batch of that structure (:attr:`parallel_mode` tells which). On this 2-core machine
         under the other helpers' load threads won by 1.0-1.6x when measured (issue 16), but
         the measurement decides, not that figure. A single run is one call of the compiled
-        chunks chained (no mapping).
+        chunks chained (no mapping), and so is each run with :attr:`threads` = 1 (a sweep's
+        worker process, which is one core): the same numbers as a serial map, without
+        building one per batch size.
+
+        Every argument is per run; a sequence of length 1 is used for every run, so
+        (gain set x realisation) batches are the outer product laid out by the caller.
 
         Parameters
         ----------
         reference : Reference or Trajectory
             The desired motion, sampled at ``dt``.
         gains : sequence of Gains
+            The gains of each run (10)-(14).
         specs : sequence of ControllerSpec
+            The controller of each run (law, switching function, phi).
         disturbances : sequence of array_like (N, 3) or None, optional
             An extra w(t) [N m] per run, added to its plant's own.
         encoder_offsets : sequence of array_like (3,) or None, optional
@@ -745,14 +779,15 @@ class Simulator:
         plants : sequence of PlantSpec, optional
             Plant realisations (default: the simulator's plant); each must share the
             simulator's structure. Their continuous values enter at run time: no compile.
-
+        initial_states : sequence of array_like (15,) or None, optional
+            Start each run from this whole loop state (the :attr:`SimResult.end_state` of
+            a run of the preceding samples, with the same gains, law, offsets and plant)
+            instead of at rest on the reference's first sample: a run split in two is
+            the unsplit run exactly. None (default, or per run): :meth:`initial_state`.
         check : bool, optional
             Raise on the first diverging run (default). With False no run raises: each
             result's ``info["diverged"]`` holds the message, or None (e.g. for a tuner,
             to which a diverging candidate is infeasible, not an error).
-
-        Every argument is per run; a sequence of length 1 is used for every run, so
-        (gain set x realisation) batches are the outer product laid out by the caller.
 
         Returns
         -------
@@ -775,6 +810,7 @@ class Simulator:
         dists = _per_run(list(disturbances) if disturbances is not None else [None], m, "disturbances")
         offs = _per_run(list(encoder_offsets) if encoder_offsets is not None else [None], m, "encoder_offsets")
         plant_list = _per_run(list(plants) if plants is not None else [self.plant], m, "plants")
+        starts = _per_run(list(initial_states) if initial_states is not None else [None], m, "initial_states")
         n = len(ref.t)
         inputs: dict[int, NDArray[np.float64]] = {}  # runs without their own disturbance share their plant's
         Rs = []
@@ -791,7 +827,8 @@ class Simulator:
                 vectors[id(pl)] = self.plant_vector(pl)
         P = np.stack([np.concatenate([self._control_vector(g, s, o), vectors[id(pl)]])
                       for g, s, o, pl in zip(gains, specs, offs, plant_list)])
-        Z0 = np.stack([self.initial_state(ref, o, pl) for o, pl in zip(offs, plant_list)])
+        Z0 = np.stack([self.initial_state(ref, o, pl) if z is None else _loop_state(z)
+                       for o, pl, z in zip(offs, plant_list, starts)])
         total = Rs[0].shape[0]
         states = np.empty((m, total + 1, _N_STATE))
         torques = np.empty((m, total, 3))
@@ -799,7 +836,11 @@ class Simulator:
         cond = np.empty((m, total, 5))
         commanded = np.empty((m, total, 3))
         states[:, 0] = Z0
-        for a, b in _run_blocks(m):  # power-of-two blocks: a few mapped functions serve any batch size
+        # one thread (a sweep's worker): one call of the single-run function per run, its
+        # outputs written in place; what a serial map computes, without building a
+        # Function.map per batch size (~0.13 s each, paid again by every worker process)
+        blocks = _run_blocks(m) if self.threads > 1 else [(k, k + 1) for k in range(m)]
+        for a, b in blocks:  # power-of-two blocks: a few mapped functions serve any batch size
             mb = b - a
             R = Rs[a] if mb == 1 else np.concatenate(Rs[a:b])
             Z, T, X, D, U = self._evaluate_batch(total, mb, [Z0[a:b], R, P[a:b]])
@@ -820,7 +861,7 @@ class Simulator:
                 tau=torques[k, :n].copy(), x=xs[k, :n].copy(), x_des=ref.x.copy(), q_des=ref.q.copy(),
                 controller=specs[k], plant=plant_list[k].name, gains=gains[k],
                 info={"dt": self.dt, "substeps": self.substeps, "diverged": problems[k]},
-                tau_command=commanded[k, :n].copy(),
+                tau_command=commanded[k, :n].copy(), end_state=states[k, n].copy(),
             )
             for k in range(m)
         ]
@@ -876,8 +917,6 @@ class Simulator:
         """Evaluate ``m`` runs in one call, mapped on threads or serially, whichever measured faster."""
         if m == 1:
             return evaluate_dense(self._run_function(total), args)
-        if self.threads <= 1:
-            return evaluate_dense(self._mapped(total, m, "serial"), args)
         key = (self._key, self.threads)
         mode = _PARALLEL_MODE.get(key)
         if mode is not None:
@@ -946,13 +985,16 @@ class Simulator:
         Parameters
         ----------
         reference : Reference | _TrajectoryLike
+            The desired motion, sampled at dt.
         gains : Gains
             The gains of the laws (10)-(14).
         spec : ControllerSpec, optional
+            Law and switching function (default NPD-SMC with sign).
 
         Returns
         -------
         ndarray
+            Shape (N, 3): the true joint angles [rad] at the samples.
         """
         ref = reference if isinstance(reference, Reference) else Reference.from_trajectory(reference)
         R = self._inputs(ref, None)
@@ -995,6 +1037,17 @@ def _segments(n: int) -> list[tuple[int, int]]:
     return out
 
 
+def _loop_state(z: ArrayLike) -> NDArray[np.float64]:
+    """A given initial loop state (:attr:`SimResult.end_state`), checked for its shape.
+
+    Not for finiteness: a state that is not finite is a divergence at the run's first
+    sample, reported as such by the run's check like any other."""
+    a = np.asarray(z, dtype=float)
+    if a.shape != (_N_STATE,):
+        raise ConfigError(f"an initial state must have {_N_STATE} entries (SimResult.end_state), got shape {a.shape}")
+    return a
+
+
 def _per_run(items: Sequence[Any], m: int, name: str) -> list[Any]:
     items = list(items)
     if len(items) == 1:
@@ -1031,16 +1084,22 @@ def substep_study(
     plant : PlantSpec
         The simulated plant (a preset or a realisation).
     reference : Reference | _TrajectoryLike
+        The desired motion, sampled at dt.
     gains : Gains
         The gains of the laws (10)-(14).
     specs : Sequence[ControllerSpec]
+        The controllers compared (one RMSE each, keyed by law).
     substeps : Sequence[int], optional
+        RK4 sub-steps per control period, increasing (default 1, 2, 4, 8).
     dt : float, optional
+        Control period [s].
     jit : bool, optional
+        Compile the step (default: when a C compiler is present).
 
     Returns
     -------
     list[dict[str, Any]]
+        One row per n: substeps, rmse (law to RMSE [m]) and max_rel_change against n/2 (None first).
     """
     rows: list[dict[str, Any]] = []
     previous: list[float] | None = None

@@ -96,6 +96,7 @@ class AffineResult:
         Returns
         -------
         lo, hi : ndarray, shape (N, n_out)
+            Lower and upper ends.
         """
         rad = _up(np.abs(self.C).sum(axis=2) + self.e)
         return np.nextafter(self.c - rad, -_INF), np.nextafter(self.c + rad, _INF)

@@ -64,7 +64,6 @@ __all__ = [
     "IntervalFunction",
     "IntervalResult",
     "MeanValueForm",
-    "interval_matmul",
     "SUPPORTED_OPS",
     "outward",
 ]
@@ -550,27 +549,6 @@ def _interval_mul(a_lo, a_hi, b_lo, b_hi):
         return _dn(np.nanmin(p, axis=0)), _up(np.nanmax(p, axis=0))
 
 
-def interval_matmul(a_lo: Arr, a_hi: Arr, b_lo: Arr, b_hi: Arr) -> tuple[Arr, Arr]:
-    """Enclosure of the products of stacks of interval matrices, (N, m, k) by (N, k, n), outward rounded.
-
-    Parameters
-    ----------
-    a_lo, a_hi : ndarray, shape (N, m, k)
-    b_lo, b_hi : ndarray, shape (N, k, n)
-
-    Returns
-    -------
-    lo, hi : ndarray, shape (N, m, n)
-        Every product of matrices taken entrywise from the two interval matrices lies within.
-    """
-    lo = np.zeros((a_lo.shape[0], a_lo.shape[1], b_lo.shape[2]))
-    hi = lo.copy()
-    for k in range(a_lo.shape[2]):
-        t_lo, t_hi = _interval_mul(a_lo[:, :, k:k + 1], a_hi[:, :, k:k + 1], b_lo[:, k:k + 1, :], b_hi[:, k:k + 1, :])
-        lo, hi = _dn(lo + t_lo), _up(hi + t_hi)
-    return lo, hi
-
-
 class MeanValueForm:
     """First-order (mean-value) enclosure of an SX Function with one box input.
 
@@ -659,6 +637,7 @@ class MeanValueForm:
         Returns
         -------
         J_lo, J_hi : ndarray, shape (N, n_out, n_var)
+            Lower and upper ends of every entry of the Jacobian over each box.
         valid : ndarray of bool, shape (N,)
             Boxes where the Jacobian has an enclosure.
         """

@@ -873,6 +873,7 @@ class RigorousEngine:
         Returns
         -------
         bound : float
+            The certified upper bound of l_d [N m].
         terms : str
             The terms, for the method line.
 

@@ -26,9 +26,9 @@ here they are computed over a :class:`~delta_ctrl.workspace.Workspace`:
   ``||qdd|| <= acceleration_bound`` when the mismatch states one, or (default) every
   ``qdd = M_true^-1 (tau - C_true qd - G_true - w)`` with ``|tau_i| <= torque_limit``. The
   Coulomb term is relaxed to the box ``|c_i| <= f_c`` (it covers sgn(qd) and stiction).
-  The true M, C, G are affine in the masses, and are obtained from the model built for
-  the nominal robot and for robots with one mass changed, never from a second copy of the
-  equations.
+  The true M, C, G are the model's own, parametric in the lumped masses
+  (``ModelFunctions.*_theta``, linear in them) at those of the true masses
+  (:func:`~delta_ctrl.params.lumped_masses`), never a second copy of the equations.
 
 Method (each bound): a scrambled Sobol sequence over the workspace and the auxiliary
 variables (sampled where their extreme lies: unit speed directions on the sphere; for mu
@@ -56,10 +56,14 @@ all and holds the caches. A new bound is one more class and one more entry there
 
 from __future__ import annotations
 
+import copy
+import dataclasses
+import functools
 import math
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -72,6 +76,7 @@ from .gains import RANGES as GAIN_RANGES
 from .errors import ConfigError, WorkspaceError
 from .mismatch import Mismatch
 from .model import DeltaModel
+from .params import lumped_masses
 from .numeric import MAP_THREADS, build_library, compile_functions, evaluate_blocks, evaluate_dense, run_solver
 from .tables import Cell, Column, Table, count_text
 from .workspace import SpeedBound, Workspace, sobol_chunks
@@ -929,16 +934,23 @@ class BoundsEngine:
         (0.2 to 2.8 MB per NLP; 1 to 15 s of gcc -O0 each on first use) for a gain of
         1.2 to 2.3 times per solve, so it pays only when a configuration is refined often
         (the envelope, a report). Without a C compiler the interpreter is used.
+    refine_threads : int, optional
+        Threads of the refinement (:meth:`refine_many`: each bound's solves on one of
+        them); default :data:`~delta_ctrl.numeric.MAP_THREADS` (the machine's two cores).
+        The results do not depend on it.
     """
 
     def __init__(self, model: DeltaModel, workspace: Workspace | None = None,
-                 mismatch: Mismatch | None = None, *, compiled_refinement: bool = False) -> None:
+                 mismatch: Mismatch | None = None, *, compiled_refinement: bool = False,
+                 refine_threads: int | None = None) -> None:
         self.model = model
+        self.refine_threads = MAP_THREADS if refine_threads is None else max(1, int(refine_threads))
         self.compiled_refinement = bool(compiled_refinement)
         self.workspace = workspace if workspace is not None else Workspace.default()
         self.mismatch = mismatch if mismatch is not None else Mismatch.default()
         self._box = self.mismatch.parameter_box(model.params)
         self._nlps: dict[str, tuple[ca.Function, dict[str, Any]]] = {}
+        self._memo: dict[tuple[Any, ...], Bound] = {}
         self._d_fun: ca.Function | None = None
         self._d_mapped: dict[int, ca.Function] = {}
 
@@ -949,30 +961,23 @@ class BoundsEngine:
         return self.mismatch.acceleration_bound is None
 
     def _d_expr(self, q: ca.SX, qd: ca.SX, theta: ca.SX, a: ca.SX, c: ca.SX, w: ca.SX) -> ca.SX:
-        """d of eq. (3) as an expression (see the module docstring)."""
+        """d of eq. (3) as an expression (see the module docstring).
+
+        The true M, C, G are the model's mass-parametric ones (``*_theta``) at the lumped
+        masses (:func:`~delta_ctrl.params.lumped_masses`) of the true masses ``theta``.
+        """
         p0 = self.model.params
         f0 = self.model.functions
+        true = dict(zip(self.mismatch.parameter_names, ca.vertsplit(theta)))
+        lumped = ca.vertcat(*lumped_masses(
+            true["plate_mass"], true["payload_mass"], true["upper_arm_mass"], true["forearm_mass"],
+            true["elbow_mass"], true["motor_inertia"], upper_arm_length=p0.upper_arm_length,
+            gear_ratio=p0.gear_ratio, share=p0.forearm_elbow_share))
         M0, C0, G0 = f0.mass_matrix(q), f0.coriolis_matrix(q, qd), f0.gravity(q)
-        dM = ca.SX.zeros(3, 3)
-        dC = ca.SX.zeros(3, 3)
-        dG = ca.SX.zeros(3, 1)
-        for k, name in enumerate(self.mismatch.parameter_names):
-            nominal = getattr(p0, name)
-            step = nominal if nominal > 0 else 0.1
-            fk = self._basis(name, nominal + step).functions
-            scale = (theta[k] - nominal) / step
-            dM += scale * (fk.mass_matrix(q) - M0)
-            dC += scale * (fk.coriolis_matrix(q, qd) - C0)
-            dG += scale * (fk.gravity(q) - G0)
+        M, C, G = f0.mass_matrix_theta(q, lumped), f0.coriolis_matrix_theta(q, qd, lumped), f0.gravity_theta(q, lumped)
         w_total = self.mismatch.viscous_friction * qd + c + w
-        if self.torque_mode:
-            qdd = ca.solve(M0 + dM, a - (C0 + dC) @ qd - (G0 + dG) - w_total)
-        else:
-            qdd = a
-        return dM @ qdd + dC @ qd + dG + w_total
-
-    def _basis(self, name: str, value: float) -> DeltaModel:
-        return DeltaModel(self.model.params.replace(**{name: value}), jit=False)
+        qdd = ca.solve(M, a - C @ qd - G - w_total) if self.torque_mode else a
+        return (M - M0) @ qdd + (C - C0) @ qd + (G - G0) + w_total
 
     def _disturbance(self, Q, QD, TH, A, Cc, W) -> NDArray[np.float64]:
         if self._d_fun is None:
@@ -1027,7 +1032,8 @@ class BoundsEngine:
 
     # ------------------------------------------------------------ sampling
     def sample(self, names: Sequence[str], n: int, *, V_m: float | None = None, seed: int = 0,
-               checkpoints: Sequence[int] = CHECKPOINTS, show_progress: bool | None = None
+               checkpoints: Sequence[int] = CHECKPOINTS, show_progress: bool | None = None,
+               dim: int | None = None
                ) -> dict[str, tuple[list[tuple[str, float]], list[tuple[float, NDArray[np.float64]]]]]:
         """Sample bounds ``names`` at the first ``n`` points of one Sobol sequence.
 
@@ -1045,6 +1051,9 @@ class BoundsEngine:
             Sample counts at which the running extreme is recorded (default :data:`CHECKPOINTS`).
         show_progress : bool, optional
             Progress on stderr; default when stderr is a terminal.
+        dim : int, optional
+            Columns of the Sobol sequence (default, and at least: the most any of the bounds
+            uses). The points, and so each bound's samples, depend on it.
 
         Returns
         -------
@@ -1058,7 +1067,7 @@ class BoundsEngine:
         bounds = {k: sampled_bound(k) for k in names}
         if any(b.needs_speed for b in bounds.values()) and V_m is None:
             raise ConfigError("mu and l_d need the joint speed bound V_m")
-        dim = max(b.dims for b in bounds.values())
+        dim = max([b.dims for b in bounds.values()] + [dim or 0])
         marks = sorted({c for c in checkpoints if c < n} | {n})
         sign = {k: (1.0 if b.sense == "max" else -1.0) for k, b in bounds.items()}
         best = {k: -math.inf for k in names}
@@ -1080,7 +1089,7 @@ class BoundsEngine:
                     if done < c <= done + len(vals):
                         record[k].append((str(c), sign[k] * max(best[k], float(vals[: c - done].max()))))
                 best[k] = max(best[k], float(vals.max()))
-                top = np.argsort(vals)[-_POOL:]
+                top = _top(vals, _POOL)
                 pv, pu = pool[k]
                 pv, pu = np.concatenate([pv, vals[top]]), np.vstack([pu, U[top]])
                 keep = np.argsort(pv)[-_POOL:]
@@ -1137,44 +1146,90 @@ class BoundsEngine:
         list of (value, state)
             For each start, the exact value at the projected optimum and that state.
         """
-        bound = sampled_bound(name)
-        solver, meta = self._nlp(name)
+        return self.refine_many({name: starts}, V_m=V_m)[name]
+
+    def refine_many(self, starts: Mapping[str, Sequence[dict[str, NDArray[np.float64]]]], *,
+                    V_m: float | None = None) -> dict[str, list[tuple[float, dict[str, NDArray[np.float64]]]]]:
+        """:meth:`refine` of several bounds, their IPOPT solves on :attr:`refine_threads` threads.
+
+        Each bound's solver runs on one thread (its lane), the bounds spread over the lanes
+        by their work (starts times the size of the NLP's Hessian); building the NLPs,
+        preparing the starts and evaluating the optima stay on the calling thread, so that
+        only finished numeric CasADi Functions run concurrently. The bounds with the most
+        starts are built first, so that the longest lane starts early. Each solve is the
+        same as on one thread: the results are identical (the tests compare).
+
+        Parameters
+        ----------
+        starts : Mapping[str, Sequence[dict[str, ndarray]]]
+            The starting states of each bound to refine.
+        V_m : float, optional
+            The joint speed bound [rad/s] (a parameter of the NLPs).
+
+        Returns
+        -------
+        dict
+            For each bound of ``starts``: :meth:`refine`'s list of (value, state).
+        """
         V = float(V_m) if V_m is not None else 1.0
-        results = []
-        for start in starts:
-            st = {k: np.atleast_2d(v)[:1] for k, v in bound.project(
-                self, {k: np.atleast_2d(v)[0] for k, v in start.items()}, V).items()}
-            Q = self.workspace.joint_angles(self.model, st["p"])
-            parts = []
-            for key in meta["sizes"]:
-                if key == "u":
-                    parts.append(bound.aux_start(self, st, Q))
-                else:
-                    parts.append(st[key][0])
-            start_value = float(bound.evaluate(self, st, Q, None)[0])
-            obj_scale = bound.objective_scale(start_value)
-            x0 = np.concatenate(parts)
-            sol = run_solver(lambda: solver(x0=x0, p=[V, max(obj_scale, 1e-300)], lbx=meta["lbx"],
-                                            ubx=meta["ubx"], lbg=meta["lbg"], ubg=meta["ubg"]), solver.stats)
-            z = np.asarray(sol["x"], dtype=float).ravel()
-            if not np.all(np.isfinite(z)):
-                continue
-            new: dict[str, NDArray[np.float64]] = {}
-            i = 0
-            for key, size in meta["sizes"].items():
-                new[key] = z[i:i + size]
-                i += size
-            new.pop("u", None)
-            new = bound.project(self, new, V)
-            try:
-                val = float(self.evaluate(name, {k: v[None, :] for k, v in new.items()})[0])
-            except WorkspaceError:
-                if self.workspace.contains(new["p"]):
-                    raise
-                continue
-            if math.isfinite(val):
-                results.append((val, new))
-        return results
+        order = sorted((k for k in starts if starts[k]), key=lambda k: -len(starts[k]))
+        lanes = max(1, min(self.refine_threads, len(order)))
+        pools = [ThreadPoolExecutor(1, thread_name_prefix=f"refine{i}") for i in range(lanes)] if lanes > 1 else []
+        load = [0.0] * lanes
+        pending: dict[str, list[Any]] = {k: [] for k in starts}
+        try:
+            for k in order:
+                solver, meta = self._nlp(k)
+                lane = int(np.argmin(load))
+                load[lane] += len(starts[k]) * _solve_work(solver)
+                for start in starts[k]:
+                    args = self._solver_args(k, start, V, meta)
+                    call = functools.partial(run_solver, functools.partial(solver, **args), solver.stats)
+                    pending[k].append(pools[lane].submit(call) if pools else _Done(call()))
+            return {k: [r for sol in pending[k] if (r := self._optimum(k, sol.result(), V)) is not None]
+                    for k in starts}
+        finally:
+            for pool in pools:
+                pool.shutdown(wait=False, cancel_futures=True)
+
+    def _solver_args(self, name: str, start: dict[str, NDArray[np.float64]], V: float,
+                     meta: dict[str, Any]) -> dict[str, Any]:
+        """The arguments of the refinement solve of ``name`` from ``start``: x0, p and the boxes."""
+        bound = sampled_bound(name)
+        st = {k: np.atleast_2d(v)[:1] for k, v in bound.project(
+            self, {k: np.atleast_2d(v)[0] for k, v in start.items()}, V).items()}
+        Q = self.workspace.joint_angles(self.model, st["p"])
+        parts = []
+        for key in meta["sizes"]:
+            if key == "u":
+                parts.append(bound.aux_start(self, st, Q))
+            else:
+                parts.append(st[key][0])
+        start_value = float(bound.evaluate(self, st, Q, None)[0])
+        obj_scale = bound.objective_scale(start_value)
+        return {"x0": np.concatenate(parts), "p": [V, max(obj_scale, 1e-300)], "lbx": meta["lbx"],
+                "ubx": meta["ubx"], "lbg": meta["lbg"], "ubg": meta["ubg"]}
+
+    def _optimum(self, name: str, sol: Mapping[str, Any], V: float) -> tuple[float, dict[str, NDArray[np.float64]]] | None:
+        """The exact value at the projected optimum of a solve and that state (None: no usable optimum)."""
+        meta = self._nlps[name][1]
+        z = np.asarray(sol["x"], dtype=float).ravel()
+        if not np.all(np.isfinite(z)):
+            return None
+        new: dict[str, NDArray[np.float64]] = {}
+        i = 0
+        for key, size in meta["sizes"].items():
+            new[key] = z[i:i + size]
+            i += size
+        new.pop("u", None)
+        new = sampled_bound(name).project(self, new, V)
+        try:
+            val = float(self.evaluate(name, {k: v[None, :] for k, v in new.items()})[0])
+        except WorkspaceError:
+            if self.workspace.contains(new["p"]):
+                raise
+            return None
+        return (val, new) if math.isfinite(val) else None
 
     # ------------------------------------------------------------ one bound, start to end
     def compute(self, names: Sequence[str], samples: int = 10**6, *, V_m: float | None = None,
@@ -1211,8 +1266,30 @@ class BoundsEngine:
             Each requested bound: the best of samples and refinement, its argmax and convergence record.
         """
         check_samples(samples)
-        sampled = self.sample(names, samples, V_m=V_m, seed=seed, show_progress=show_progress)
-        out = {}
+        bounds = {k: sampled_bound(k) for k in names}
+        dim = max(b.dims for b in bounds.values()) if bounds else 0
+        # A bound that does not depend on V_m, computed before with the same samples (the same
+        # Sobol points: same count, seed and dimension), refinement and starts, is the same
+        # bound: it is taken from the memo (e.g. beta1, beta2, K_c, K_G of the second case).
+        memo_key = {k: (k, int(samples), int(seed), bool(refine), starts, dim) for k, b in bounds.items()
+                    if not b.needs_speed and not (extra_starts or {}).get(k)}
+        todo = [k for k in names if k not in memo_key or memo_key[k] not in self._memo]
+        out = {k: dataclasses.replace(b, argmax=copy.deepcopy(b.argmax))
+               for k in names if k not in todo for b in (self._memo[memo_key[k]],)}
+        if not todo:
+            return {k: out[k] for k in names}
+        names = todo
+        sampled = self.sample(names, samples, V_m=V_m, seed=seed, show_progress=show_progress, dim=dim)
+        refined: dict[str, list[tuple[float, dict[str, NDArray[np.float64]]]]] = {}
+        if refine:
+            begin = {}
+            for k in names:
+                bound = sampled_bound(k)
+                k_starts = starts if starts is not None else bound.starts
+                rows = [u[: bound.dims] for _, u in sampled[k][1]]
+                begin[k] = [bound.decode(self, u[None, :], V_m or 1.0) for u in _separated(rows, k_starts)]
+                begin[k] += [self.state_of(a, V_m) for a in (extra_starts or {}).get(k, ())]
+            refined = self.refine_many(begin, V_m=V_m)
         for k in names:
             bound = sampled_bound(k)
             record, pool = sampled[k]
@@ -1221,16 +1298,14 @@ class BoundsEngine:
             best_state = {key: v[0] for key, v in bound.decode(self, best_u[None, :], V_m or 1.0).items()}
             conv = list(record)
             if refine:
-                k_starts = starts if starts is not None else bound.starts
-                rows = [u[: bound.dims] for _, u in pool]
-                begin = [bound.decode(self, u[None, :], V_m or 1.0) for u in _separated(rows, k_starts)]
-                begin += [self.state_of(a, V_m) for a in (extra_starts or {}).get(k, ())]
-                for val, st in self.refine(k, begin, V_m=V_m):
+                for val, st in refined[k]:
                     if sign * val > sign * best_val:
                         best_val, best_state = val, st
                 conv.append(("refined", best_val))
             out[k] = Bound(k, float(best_val), self._argmax(bound, best_state), tuple(conv), _UNITS[k])
-        return out
+            if k in memo_key:
+                self._memo[memo_key[k]] = dataclasses.replace(out[k], argmax=copy.deepcopy(out[k].argmax))
+        return {k: out[k] for k in bounds}
 
     def _argmax(self, bound: SampledBound, st: dict[str, NDArray[np.float64]]) -> dict[str, Any]:
         p = np.asarray(st["p"], dtype=float)
@@ -1295,6 +1370,24 @@ class BoundsEngine:
         return float(self.evaluate(name, self.state_of(argmax))[0])
 
 
+class _Done:
+    """A result already computed, read like a ``Future`` (the refinement on one thread)."""
+
+    def __init__(self, value: Any) -> None:
+        self._value = value
+
+    def result(self) -> Any:
+        return self._value
+
+
+def _solve_work(solver: ca.Function) -> float:
+    """Relative work of one solve: the instructions of the NLP's Hessian (1 when unknown, e.g. compiled)."""
+    try:
+        return float(max(1, solver.get_function("nlp_hess_l").n_instructions()))
+    except (RuntimeError, AttributeError):  # an external (compiled) Hessian, or a wrapped solver
+        return 1.0
+
+
 def _compiled_solver(solver: ca.Function, name: str) -> ca.Function:
     """The same IPOPT solver on C code generated for its NLP (oracle and derivatives), or ``solver``.
 
@@ -1308,6 +1401,25 @@ def _compiled_solver(solver: ca.Function, name: str) -> ca.Function:
         gen.add(solver.get_function(fn))
     lib = build_library(gen.dump(), f"delta_ctrl_{name}", ("-O0",))
     return solver if lib is None else ca.nlpsol(name, "ipopt", str(lib), _IPOPT)
+
+
+def _top(vals: NDArray[np.float64], k: int) -> NDArray[np.float64]:
+    """The indices ``np.argsort(vals)[-k:]`` (the ``k`` largest, ascending), in O(n) when unambiguous.
+
+    ``argpartition`` finds the ``k`` largest; when they are distinct and strictly above
+    the rest, their ascending order is the one of the full sort, and so are the indices.
+    With ties among them or at the boundary, the full sort decides (as before).
+    """
+    n = len(vals)
+    if n <= k:
+        return np.argsort(vals)
+    top = np.argpartition(vals, n - k)[n - k:]
+    tv = vals[top]
+    order = np.argsort(tv)
+    tv = tv[order]
+    if np.all(np.diff(tv) > 0) and np.count_nonzero(vals >= tv[0]) == k:
+        return top[order]
+    return np.argsort(vals)[-k:]
 
 
 def _separated(rows: Sequence[NDArray[np.float64]], k: int = _STARTS, min_dist: float = 0.1) -> list[NDArray[np.float64]]:

@@ -245,6 +245,15 @@ _tanh = _monotone(np.tanh, lo_val=-1.0, hi_val=1.0)
 _sinh = _monotone(np.sinh)
 
 
+def _cosh(a):
+    """cosh: even, increasing in |x|; its minimum 1 at 0."""
+    m_lo = np.where((a[0] <= 0) & (a[1] >= 0), 0.0, np.minimum(np.abs(a[0]), np.abs(a[1])))
+    m_hi = np.maximum(np.abs(a[0]), np.abs(a[1]))
+    with np.errstate(over="ignore"):
+        lo, hi = np.cosh(m_lo), np.cosh(m_hi)
+    return np.maximum(_wdn(lo), 1.0), _wup(hi), None
+
+
 def _contains_critical(lo, hi, phase):
     """Whether [lo, hi] contains a point phase + 2 k pi (with a relative safety margin)."""
     margin = 1e-12 * (1.0 + np.maximum(np.abs(lo), np.abs(hi)))
@@ -330,6 +339,7 @@ _UNARY = {
     ca.OP_NEG: _neg, ca.OP_TWICE: _twice, ca.OP_SQ: _sq, ca.OP_SQRT: _sqrt, ca.OP_INV: _inv,
     ca.OP_FABS: _fabs, ca.OP_EXP: _exp, ca.OP_LOG: _log, ca.OP_SIN: _sin, ca.OP_COS: _cos,
     ca.OP_ATAN: _atan, ca.OP_ASIN: _asin, ca.OP_ACOS: _acos, ca.OP_TANH: _tanh, ca.OP_SINH: _sinh,
+    ca.OP_COSH: _cosh,
 }
 _BINARY = {
     ca.OP_ADD: _add, ca.OP_SUB: _sub, ca.OP_MUL: _mul, ca.OP_DIV: _div, ca.OP_FMIN: _fmin,
@@ -591,9 +601,7 @@ class MeanValueForm:
         oh = list(others_hi)
         nat = self.f([X_lo, *ol], [X_hi, *oh], strict=False)
         ctr = self.f([c, *ol], [c, *oh], strict=False)
-        jr = self.jac([X_lo, *ol], [X_hi, *oh], strict=False)
-        J_lo = jr.lo[0].reshape(n, self.n_var, self.n_out).transpose(0, 2, 1)  # (N, out, var)
-        J_hi = jr.hi[0].reshape(n, self.n_var, self.n_out).transpose(0, 2, 1)
+        J_lo, J_hi, j_ok = self.jacobian(X_lo, X_hi, ol, oh)
         d_lo = _dn(X_lo - c)[:, None, :]
         d_hi = _up(X_hi - c)[:, None, :]
         t_lo, t_hi = _interval_mul(J_lo, J_hi, d_lo, d_hi)
@@ -603,7 +611,7 @@ class MeanValueForm:
         for j in range(self.n_var):
             s_lo = _dn(s_lo + t_lo[:, :, j])
             s_hi = _up(s_hi + t_hi[:, :, j])
-        mv_ok = jr.valid & ctr.valid
+        mv_ok = j_ok & ctr.valid
         lo_r = np.where(mv_ok[:, None], s_lo, -_INF)
         hi_r = np.where(mv_ok[:, None], s_hi, _INF)
         nat_lo = np.where(nat.valid[:, None], nat.lo[0], -_INF)
@@ -614,6 +622,32 @@ class MeanValueForm:
         mag = np.maximum(np.abs(J_lo), np.abs(J_hi))
         mag = np.where(mv_ok[:, None, None] & np.isfinite(mag), mag, np.inf)
         return lo_r, hi_r, valid, mag
+
+    def jacobian(self, lo: ArrayLike, hi: ArrayLike, others_lo: Sequence[ArrayLike] = (),
+                 others_hi: Sequence[ArrayLike] = ()) -> tuple[Arr, Arr, NDArray[np.bool_]]:
+        """Enclosure of the Jacobian (outputs by the box variable) over the boxes ``[lo, hi]``.
+
+        Parameters
+        ----------
+        lo, hi : array_like, shape (N, n_var)
+            The boxes of the first input.
+        others_lo, others_hi : sequence of array_like
+            The other inputs (points or boxes).
+
+        Returns
+        -------
+        J_lo, J_hi : ndarray, shape (N, n_out, n_var)
+            Lower and upper ends of every entry of the Jacobian over each box.
+        valid : ndarray of bool, shape (N,)
+            Boxes where the Jacobian has an enclosure.
+        """
+        X_lo = np.atleast_2d(np.asarray(lo, dtype=float))
+        X_hi = np.atleast_2d(np.asarray(hi, dtype=float))
+        n = X_lo.shape[0]
+        jr = self.jac([X_lo, *others_lo], [X_hi, *others_hi], strict=False)
+        J_lo = jr.lo[0].reshape(n, self.n_var, self.n_out).transpose(0, 2, 1)  # (N, out, var)
+        J_hi = jr.hi[0].reshape(n, self.n_var, self.n_out).transpose(0, 2, 1)
+        return J_lo, J_hi, jr.valid
 
     @staticmethod
     def contributions(mag: Arr, width: Arr) -> Arr:

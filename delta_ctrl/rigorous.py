@@ -16,16 +16,28 @@ Jacobians):
   ``lambda_k(M) in [lambda_k(M_c) - rho(D), lambda_k(M_c) + rho(D)]`` with ``rho(D) <=
   ||D||_inf`` (D >= 0, Gershgorin), plus the error of LAPACK's symmetric eigensolver,
   bounded by ``64 n eps ||M_c||_F``;
-- ``K_c = max ||C(q, v)||_2`` over the workspace and unit v (C is linear in qd), with v on
-  the half sphere in spherical coordinates ``(phi, psi)`` (``||C(q, -v)|| = ||C(q, v)||``);
-  the stated norm bound is the triangle inequality ``||C||_2 <= ||C_c||_2 + ||D||_2`` with
-  ``||D||_2 <= sqrt(||D||_1 ||D||_inf)``, and the SVD error bounded as above;
+- ``K_c = max ||C(q, v)||_2`` over the workspace and unit v. C is linear in qd:
+  ``C(q, v) = sum_m v_m C_m(q)``, and each ``C_m`` is enclosed over a box of the workspace
+  coordinates u as one expression through the inverse kinematics by the second-order
+  form of :class:`~delta_ctrl.affine.MeanValueAffine` (the plain interval C, even through
+  the velocity relation, had no finite bound: the q and x dependences cancel, which boxes
+  of (q, x) forget). v runs over three faces of the cube (``||C(q, -v)|| = ||C(q, v)||``);
+  a rectangle of a face, projected from the origin onto the plane ``k . n = 1`` (n its
+  centre direction), is a quadrilateral whose cone holds every direction of the rectangle
+  scaled by ``v . n <= 1``, and ``||C(q, k)||`` is convex in k, so the maximum over the
+  rectangle is at most the largest over the four projected corners; likewise the linear
+  part in the noise symbols is maximal at a vertex of their cube. The stated norm bound:
+  ``||A + E||_2 <= ||A||_2 + ||E||_2`` for the error matrix, ``||A||_2`` from the
+  eigenvalues of the computed ``A^T A`` with the rounding of the product and the
+  eigensolver's error (``64 n eps ||S||_F``) added;
 - ``mu = K_c V_m`` exactly (``||C(q, qd)|| = ||qd|| ||C(q, qd/||qd||)||``), so its
   enclosure is the enclosure of K_c times V_m;
 - ``K_G = max ||G||``: the largest norm over the interval vector, ``sqrt(sum_i max(lo_i^2,
   hi_i^2))``;
-- ``l_d = max ||d||`` of eq. (3) is not enclosed yet (21 dimensions); a verdict that
-  needs it says so and is not "certified";
+- ``l_d = max ||d||`` of eq. (3): from the certified beta1, beta2 and K_c and the structure
+  of the model (M, C, G linear in the lumped masses, ``M = I_b 1 + m_nt J^T J``), term by
+  term (:meth:`RigorousEngine.disturbance_bound`): a finite certified bound, though not
+  within 2 % of the sampled value (the triangle inequality between its terms);
 - alpha of (9) is not a workspace bound: it is the trajectory's, and between the samples
   it is bounded from the time law's derivative limits (:func:`alpha_between_samples`).
 
@@ -54,6 +66,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .bounds import Bound, Bounds, BoundsEngine
 from .errors import ConfigError, WorkspaceError
+from .affine import AffineResult, MeanValueAffine
 from .interval import IntervalFunction, MeanValueForm
 from .model import DeltaModel
 from .tables import Column, Table
@@ -62,6 +75,7 @@ from .workspace import CylinderRegion, JointBoxRegion, Workspace
 __all__ = [
     "DEFAULT_TOLERANCE",
     "DEFAULT_MAX_BOXES",
+    "MAX_BOXES_LIMIT",
     "RigorousBound",
     "RigorousBounds",
     "RigorousEngine",
@@ -79,9 +93,9 @@ Arr = NDArray[np.float64]
 DEFAULT_TOLERANCE = 0.02
 #: Default box budget of one bound.
 DEFAULT_MAX_BOXES = 400_000
-#: Default budget of K_c (and so mu): its enclosure does not reach the 2 % gap at any budget
-#: tried (the interval form of C = m_nt J^T Jdot widens too fast with the box), so it stops early.
-DEFAULT_MAX_BOXES_K_C = 20_000
+#: Largest box budget of one bound (``--max-boxes``): the open boxes are held in memory,
+#: about 300 bytes each for the 12 coordinates of l_d, and a budget of 1e7 is minutes of work.
+MAX_BOXES_LIMIT = 10_000_000
 _EPS = float(np.finfo(float).eps)
 _BATCH = 4096
 #: Relative slack on a certified value taken over one symmetry sector (see RigorousEngine).
@@ -210,7 +224,8 @@ def branch_and_bound(upper: BoxBound, point: Callable[[Arr], Arr], lo: ArrayLike
         Relative gap to reach: stop when no box has an upper bound above
         ``best + tol |best|``.
     max_boxes : int
-        Budget of boxes evaluated.
+        Budget of boxes evaluated, at most :data:`MAX_BOXES_LIMIT`; never exceeded (the last
+        round splits only as many boxes as the budget has left).
     min_width : float
         An invalid box narrower than this in every direction raises (the domain touches a
         singularity or an unreachable point).
@@ -235,8 +250,9 @@ def branch_and_bound(upper: BoxBound, point: Callable[[Arr], Arr], lo: ArrayLike
     """
     if not (0 < tol < 1):
         raise ConfigError(f"the tolerance must be in (0, 1), got {tol!r}")
-    if max_boxes < 1:
-        raise ConfigError(f"the box budget must be >= 1, got {max_boxes!r}")
+    if not 1 <= max_boxes <= MAX_BOXES_LIMIT:
+        raise ConfigError(f"the box budget must be in [1, {MAX_BOXES_LIMIT:.0e}] (the limit of boxes per bound), "
+                          f"got {max_boxes!r}")
     t0 = time.perf_counter()
     L = np.atleast_2d(np.asarray(lo, dtype=float))
     H = np.atleast_2d(np.asarray(hi, dtype=float))
@@ -256,9 +272,10 @@ def branch_and_bound(upper: BoxBound, point: Callable[[Arr], Arr], lo: ArrayLike
         if done.any():
             retired = max(retired, float(ub[done].max()))
             L, H, ub, contrib = L[~done], H[~done], ub[~done], contrib[~done]
-        if len(L) == 0 or boxes >= max_boxes:
+        left = (max_boxes - boxes) // 2  # each split adds two boxes
+        if len(L) == 0 or left < 1:
             break
-        order = np.argsort(-ub)[:batch]
+        order = np.argsort(-ub)[:min(batch, left)]
         rest = np.ones(len(L), dtype=bool)
         rest[order] = False
         Ls, Hs, Cs = L[order], H[order], contrib[order]
@@ -599,16 +616,55 @@ class RigorousEngine:
         return (lambda q, x, e: f.gravity_xq(q, x)) if cart else (lambda q, x, e: f.gravity(q))
 
     # ------------------------------------------------------------ beta1, beta2
+    def _composite(self, key: str, build: Callable[[ca.SX, ca.SX], ca.SX]) -> MeanValueAffine:
+        """:class:`~delta_ctrl.affine.MeanValueAffine` of ``build(q(u), p(u))``: the composite through the
+        inverse kinematics as one expression of the workspace coordinates u (cached)."""
+        if key not in self._cache:
+            _, _, u, q = self.domain()
+            reg = self.workspace.region
+            x = (ca.vertcat(u[0] * ca.cos(u[1]), u[0] * ca.sin(u[1]), u[2])
+                 if isinstance(reg, CylinderRegion) else u)
+            self._cache[key] = MeanValueAffine(ca.Function(key, [u], [ca.cse(build(q, x))]))
+        return self._cache[key]
+
     def _eig_upper(self, which: str) -> BoxBound:
-        enc = self._two_stage("M_qx", self._expr("M"), 0)
+        """-lambda_min (``which = "min"``) or lambda_max of M over boxes of u, from above.
+
+        M(q(u)) in the second-order form ``M_0 + sum_j L_j eps_j + R``, |R| <= E entrywise
+        (symmetrised: M is symmetric). lambda_min is concave and lambda_max convex in a
+        matrix, so over the cube of eps their extremes of the linear part lie at its eight
+        vertices; Weyl's inequality adds ``||E||_2 <= min(||E||_F, sqrt(||E||_1 ||E||_inf))``
+        and the eigensolver's error ``64 n eps ||M_v||_F``.
+        """
+        f = self.model.functions
+        cart = self.workspace.space == "cartesian"
+        mva = self._composite("M_u", lambda q, x: ca.vec(f.mass_matrix_xq(q, x) if cart else f.mass_matrix(q)))
+        vert = np.array([[sa, sb, sc] for sa in (-1.0, 1.0) for sb in (-1.0, 1.0) for sc in (-1.0, 1.0)])
 
         def upper(lo: Arr, hi: Arr) -> tuple[Arr, NDArray[np.bool_], Arr]:
-            e_lo, e_hi, ok, contrib = enc(lo, hi)
             n = len(lo)
+            res = mva(lo, hi)
+            ok = res.valid.copy()
             ub = np.full(n, np.inf)
-            if ok.any():
-                lmin, lmax = eig_enclosure(e_lo[ok].reshape(-1, 3, 3), e_hi[ok].reshape(-1, 3, 3))
-                ub[ok] = -lmin if which == "min" else lmax
+            contrib = np.where(ok[:, None], 0.0, (hi - lo) * 1e300)
+            if not ok.any():
+                return ub, ok, contrib
+            m = int(ok.sum())
+            M0 = res.c[ok].reshape(m, 3, 3).swapaxes(1, 2)
+            L = res.C[ok].reshape(m, 3, 3, 3).swapaxes(1, 2)  # (N, row, col, j)
+            E = res.e[ok].reshape(m, 3, 3).swapaxes(1, 2)
+            Mv = M0[:, None] + (L @ vert.T).transpose(0, 3, 1, 2)  # (N, 8, 3, 3)
+            Mv = 0.5 * (Mv + np.swapaxes(Mv, 2, 3))
+            E = 0.5 * (E + np.swapaxes(E, 1, 2))
+            ev = np.linalg.eigvalsh(Mv)  # (N, 8, 3)
+            err = 64.0 * 3 * _EPS * np.sqrt((Mv * Mv).sum(axis=(2, 3)))
+            e2 = np.minimum(np.sqrt((E * E).sum(axis=(1, 2))), np.sqrt(E.sum(axis=1).max(axis=1) * E.sum(axis=2).max(axis=1)))
+            slack = (np.nextafter(e2, np.inf)[:, None] + err) * (1.0 + 8 * _EPS)
+            if which == "min":
+                ub[ok] = np.nextafter((-(ev[:, :, 0] - slack)).max(axis=1), np.inf)
+            else:
+                ub[ok] = np.nextafter((ev[:, :, -1] + slack).max(axis=1), np.inf)
+            contrib[ok] = res.e_parts[ok].sum(axis=1) + 1e-3 * np.abs(L).sum(axis=(1, 2))
             return ub, ok, contrib
 
         return upper
@@ -636,27 +692,236 @@ class RigorousEngine:
         return np.linalg.norm(self.model.batch("gravity", self._q_of(U), check=False), axis=1)
 
     # ------------------------------------------------------------ K_c (and mu)
+    def _coriolis_basis(self) -> Callable[[Arr, Arr], AffineResult]:
+        """Enclosures of ``C_m = C(q(u), e_m)``, m = 1..3 (27 outputs, column-major per m) over boxes of u.
+
+        The composite through the inverse kinematics as one expression of the workspace
+        coordinates u, enclosed by :class:`~delta_ctrl.affine.MeanValueAffine` (second-order
+        form: the Jacobian in affine arithmetic, so that the joint dependence of q and x on
+        u is kept). The result of each u box is cached: the branch-and-bound splits the
+        direction of v many times under one u box.
+        """
+        if "C3_u" in self._cache:
+            return self._cache["C3_u"]
+        f = self.model.functions
+        cart = self.workspace.space == "cartesian"
+        E = np.eye(3)
+        _, _, u, q = self.domain()
+        reg = self.workspace.region
+        x = (ca.vertcat(u[0] * ca.cos(u[1]), u[0] * ca.sin(u[1]), u[2])
+             if isinstance(reg, CylinderRegion) else u)
+        expr = ca.vertcat(*[ca.vec(f.coriolis_matrix_xq(q, x, ca.DM(E[:, m])) if cart
+                                   else f.coriolis_matrix(q, ca.DM(E[:, m]))) for m in range(3)])
+        mva = MeanValueAffine(ca.Function("C3_u", [u], [ca.cse(expr)]))
+        memo: dict[bytes, tuple[Arr, Arr, Arr, bool]] = {}
+
+        def enclose(lo: Arr, hi: Arr) -> AffineResult:
+            rows = np.ascontiguousarray(np.hstack([lo, hi]))
+            keys = [r.tobytes() for r in rows]
+            todo = [i for i, k in enumerate(keys) if k not in memo]
+            if todo:
+                uniq = list(dict.fromkeys(keys[i] for i in todo))
+                first = {k: i for i, k in reversed(list(enumerate(keys)))}
+                idx = np.array([first[k] for k in uniq])
+                res = mva(lo[idx], hi[idx])
+                if len(memo) > 400_000:
+                    memo.clear()
+                for j, k in enumerate(uniq):
+                    memo[k] = (res.c[j], res.C[j], res.e[j], bool(res.valid[j]), res.e_parts[j])
+            got = [memo[k] for k in keys]
+            return AffineResult(*(np.array([g[i] for g in got]) for i in range(5)))
+
+        self._cache["C3_u"] = enclose
+        return enclose
+
     @staticmethod
-    def _sphere(a: ca.SX) -> ca.SX:
-        return ca.vertcat(ca.cos(a[0]) * ca.cos(a[1]), ca.sin(a[0]) * ca.cos(a[1]), ca.sin(a[1]))
+    def _face_points(lo: Arr, hi: Arr) -> tuple[Arr, Arr]:
+        """The four corners (N, 4, 3) and the centre (N, 3) of the rectangles of face coordinates.
+
+        Columns 3, 4 of a box are the coordinates (a, b) on the face ``p_f = 1`` of the cube
+        [-1, 1]^3, column 5 the face f (0, 1, 2; degenerate, never split); the point is
+        ``p = e_f + a e_{f+1} + b e_{f+2}`` (indices mod 3).
+        """
+        f = np.rint(lo[:, 5]).astype(int)
+        n = len(lo)
+        ab = np.stack([np.stack([lo[:, 3], lo[:, 4]], 1), np.stack([lo[:, 3], hi[:, 4]], 1),
+                       np.stack([hi[:, 3], lo[:, 4]], 1), np.stack([hi[:, 3], hi[:, 4]], 1)], 1)  # (N, 4, 2)
+        abc = 0.5 * (lo[:, 3:5] + hi[:, 3:5])
+        idx = np.arange(n)
+        corners = np.zeros((n, 4, 3))
+        centre = np.zeros((n, 3))
+        corners[idx, :, f] = 1.0
+        corners[idx, :, (f + 1) % 3] = ab[:, :, 0]
+        corners[idx, :, (f + 2) % 3] = ab[:, :, 1]
+        centre[idx, f] = 1.0
+        centre[idx, (f + 1) % 3] = abc[:, 0]
+        centre[idx, (f + 2) % 3] = abc[:, 1]
+        return corners, centre
 
     def _coriolis_upper(self) -> BoxBound:
-        enc = self._two_stage("C_qx", self._expr("C"), 2)
+        """Upper bound of ``||C(q, v)||_2`` over boxes of (u, a, b, face), v = p / |p| (see :meth:`compute`)."""
+        aff = self._coriolis_basis()
+        vert = np.array([[sa, sb, sc] for sa in (-1.0, 1.0) for sb in (-1.0, 1.0) for sc in (-1.0, 1.0)])
 
         def upper(lo: Arr, hi: Arr) -> tuple[Arr, NDArray[np.bool_], Arr]:
-            c_lo, c_hi, ok, contrib = enc(lo, hi)
-            ub = np.full(len(lo), np.inf)
-            if ok.any():
-                ub[ok] = spectral_norm_upper(c_lo[ok].reshape(-1, 3, 3), c_hi[ok].reshape(-1, 3, 3))
+            n = len(lo)
+            res = aff(lo[:, :3], hi[:, :3])
+            ok = res.valid.copy()
+            ub = np.full(n, np.inf)
+            width = hi - lo
+            contrib = np.zeros((n, 6))
+            contrib[:, :3] = width[:, :3] * 1e300  # no enclosure of C_m: split the workspace box
+            if not ok.any():
+                return ub, ok, contrib
+            m = int(ok.sum())
+            # C_m = c_m + sum_j L_mj eps_j + [-e_m, e_m] entrywise; (N, m, row, col) and (N, m, row, col, j)
+            c0 = res.c[ok].reshape(m, 3, 3, 3).swapaxes(2, 3)
+            L = res.C[ok].reshape(m, 3, 3, 3, 3).swapaxes(2, 3)
+            e = res.e[ok].reshape(m, 3, 3, 3).swapaxes(2, 3)
+            corners, centre = self._face_points(lo[ok], hi[ok])
+            nc = centre / np.linalg.norm(centre, axis=1, keepdims=True) * (1.0 - 8 * _EPS)  # |n| < 1
+            s = np.einsum("njk,nk->nj", corners, nc)  # p_j . n  (>= 3/4 exactly; see compute)
+            s_err = 4 * _EPS * np.einsum("njk,nk->nj", np.abs(corners), np.abs(nc)) + 5e-324
+            s_lo, s_hi = np.nextafter(s - s_err, -np.inf), np.nextafter(s + s_err, np.inf)
+            # k_j = p_j / (p_j . n): the central projection of the corners onto the plane k . n = 1
+            k1, k2 = corners / s_hi[:, :, None], corners / s_lo[:, :, None]
+            k_lo = np.nextafter(np.minimum(k1, k2), -np.inf)
+            k_hi = np.nextafter(np.maximum(k1, k2), np.inf)
+            kc = 0.5 * (k_lo + k_hi)
+            kr = np.nextafter(np.maximum(k_hi - kc, kc - k_lo), np.inf)
+            mag = np.abs(c0) + np.abs(L).sum(axis=4)  # bound of |C_m| over the box (N, m, 3, 3)
+            # C(k_j) at vertex v of the noise cube: sum_m k_jm (c0_m + L_m v), within E_j of the
+            # true matrix; A (N, 8 [v], 4 [j], 3, 3)
+            A0 = kc @ c0.reshape(m, 3, 9)  # (N, 4, 9)
+            AL = (kc @ L.reshape(m, 3, 27)).reshape(m, 4, 9, 3) @ vert.T  # (N, 4, 9, 8)
+            A = (A0[..., None] + AL).transpose(0, 3, 1, 2).reshape(m, 8, 4, 3, 3)
+            E = (np.einsum("njm,nmab->njab", np.abs(kc), e) + np.einsum("njm,nmab->njab", kr, mag + e)
+                 + 16 * _EPS * np.einsum("njm,nmab->njab", np.abs(kc), mag))
+            E = np.nextafter(E * (1.0 + 16 * _EPS), np.inf)
+            S = np.swapaxes(A, 3, 4) @ A
+            lam = np.linalg.eigvalsh(S.reshape(-1, 3, 3))[:, -1].reshape(m, 8, 4)
+            normF2 = (A * A).sum(axis=(3, 4))
+            # ||A||_2 from the eigenvalues of the computed A^T A: its rounding (3.01 eps ||A||_F^2)
+            # and the eigensolver's error (64 n eps ||S||_F <= 192 eps ||A||_F^2)
+            sv = np.sqrt(np.nextafter(np.maximum(lam, 0.0) + 200 * _EPS * normF2, np.inf)) * (1.0 + 4 * _EPS)
+            e2 = np.minimum(np.sqrt((E * E).sum(axis=(2, 3))),
+                            np.sqrt(E.sum(axis=2).max(axis=2) * E.sum(axis=3).max(axis=2)))  # (N, 4)
+            bound = (sv + np.nextafter(e2, np.inf)[:, None, :] * (1.0 + 4 * _EPS)) * (1.0 + 4 * _EPS)
+            ub[ok] = np.nextafter(bound.max(axis=(1, 2)), np.inf)
+            # split: the error part (second order in the box) goes to the u_j of largest linear
+            # variation; the direction rectangle's excess (|k_j| - 1) to the wider of a, b
+            parts = res.e_parts[ok].sum(axis=1)  # (N, 3): the error term's share of each u_j
+            err_part = e2.max(axis=1)
+            cu = err_part[:, None] * parts / np.maximum(parts.sum(axis=1, keepdims=True), 1e-300)
+            kn = np.sqrt((kc * kc).sum(axis=2)).max(axis=1)
+            excess = ub[ok] * (kn - 1.0)
+            wab = width[ok, 3:5]
+            cab = excess[:, None] * wab**2 / np.maximum((wab**2).sum(axis=1, keepdims=True), 1e-300)
+            cc = np.zeros((m, 6))
+            cc[:, :3] = np.where(np.isfinite(cu), cu, width[ok, :3] * 1e300)
+            cc[:, 3:5] = cab
+            contrib[ok] = cc
             return ub, ok, contrib
 
         return upper
 
     def _coriolis_point(self, U: Arr) -> Arr:
-        a, b = U[:, 3], U[:, 4]
-        v = np.column_stack([np.cos(a) * np.cos(b), np.sin(a) * np.cos(b), np.sin(b)])
+        _, centre = self._face_points(U, U)
+        v = centre / np.linalg.norm(centre, axis=1, keepdims=True)
         C = self.model.batch("coriolis_matrix", self._q_of(U[:, :3]), v, check=False)
         return np.linalg.svd(C, compute_uv=False)[:, 0]
+
+    # ------------------------------------------------------------ l_d
+    def disturbance_bound(self, beta1: float, beta2: float, K_c: float, V_m: float) -> tuple[float, str]:
+        """A certified upper bound of l_d from certified bounds of beta1 (lower), beta2 and K_c (upper).
+
+        With the true robot's ``M_t qdd + h_t + w_f = tau`` (``h = C qd + G``,
+        ``w_f = b qd + c + w``) and the nominal's ``M_0 qdd + h_0 + d = tau`` (eq. (2)-(3)),
+        ``d = tau - M_0 qdd - h_0`` at ``qdd = M_t^-1 (tau - h_t - w_f)``, i.e. with
+        ``K = Delta M M_t^-1``::
+
+            d = K tau + (1 - K)(c + w + b qd) + (Delta G - K G_t) + (Delta C - K C_t) qd.
+
+        Codourey's model has ``M = I_b 1 + m_nt S`` (``S = J^T J``), ``C = m_nt J^T Jdot`` and
+        ``G = m_g g_a(q) + m_nt g J_3^T`` with ``g_a = -g L_A (cos q_i)``, all linear in the lumped
+        masses (m_nt, I_b, m_g). So ``K = phi(S)``, ``phi(lam) = (dI + dm lam) / (I_t + m_t lam)``:
+        ``|K|_2 = max |phi(lam_i)|`` over the eigenvalues of S, which lie in
+        ``[(beta1 - I_b) / m_nt, (beta2 - I_b) / m_nt]``; phi is monotone in lam (a Moebius map
+        with its pole at a negative lam) and increasing in dI and in dm (for lam >= 0), so
+        ``phi_max`` is the largest |phi| at the two ends of that range and the two extreme
+        corners of the lumped-mass box (each lumped mass is increasing in every mismatch
+        parameter). Then, with ``|tau| <= sqrt(3) tau_max``, ``|c| <= sqrt(3) f_c``,
+        ``|w| <= W``, ``|qd| <= V_m``, ``|J_3| <= |J| <= sqrt(lam_max)``,
+        ``|C(q, qd) qd| <= K_c V_m^2`` and ``C_t = (m_t / m_nt) C``::
+
+            l_d <= phi_max sqrt(3) tau_max + (1 + phi_max)(sqrt(3) f_c + W + b V_m)
+                   + |dm_g| g L_A sqrt(3) + |dm| g sqrt(lam_max)
+                   + phi_max (m_g,t g L_A sqrt(3) + m_t g sqrt(lam_max))
+                   + (|dm| + phi_max m_t) / m_nt K_c V_m^2
+
+        (the largest |dm|, |dm_g|, m_t, m_g,t over the box), raised by a relative 1e-12 for
+        rounding. The triangle inequality between the terms is the price of this form: it is
+        not within 2 % of the sampled l_d (see the note of :func:`rigorous_bounds`).
+
+        Parameters
+        ----------
+        beta1, beta2, K_c : float
+            Certified lower bound of beta1, upper bounds of beta2 and K_c.
+        V_m : float
+            The joint speed bound [rad/s].
+
+        Returns
+        -------
+        bound : float
+            The certified upper bound of l_d [N m].
+        terms : str
+            The terms, for the method line.
+
+        Raises
+        ------
+        ConfigError
+            For a mismatch with an acceleration bound (not the torque-limited form), or bounds
+            of beta1, beta2 that give no range of the eigenvalues of J^T J.
+        """
+        from .params import lumped_masses  # noqa: PLC0415
+
+        eng = self.engine
+        if not eng.torque_mode:
+            raise ConfigError("the certified l_d covers the torque-limited mismatch (no acceleration_bound) only")
+        mm = eng.mismatch
+        par = self.model.params
+        m0, I0, g0 = par.inertial_vector()
+        ends = []
+        for box in eng._box:
+            b = dict(zip(mm.parameter_names, box))
+            ends.append(np.array(lumped_masses(b["plate_mass"], b["payload_mass"], b["upper_arm_mass"],
+                                               b["forearm_mass"], b["elbow_mass"], b["motor_inertia"],
+                                               upper_arm_length=par.upper_arm_length, gear_ratio=par.gear_ratio,
+                                               share=par.forearm_elbow_share)))
+        lam_lo = max((beta1 - I0) / m0, 0.0)
+        lam_hi = (beta2 - I0) / m0
+        if not (math.isfinite(lam_hi) and lam_hi >= lam_lo):
+            raise ConfigError(f"no certified l_d: beta2 = {beta2!r} gives no range of J^T J")
+
+        def phi(lam: float, th: Arr) -> float:
+            return ((th[1] - I0) + (th[0] - m0) * lam) / (th[1] + th[0] * lam)
+
+        phi_max = max(abs(phi(lam, th)) for lam in (lam_lo, lam_hi) for th in ends)
+        dm = max(abs(th[0] - m0) for th in ends)
+        dmg = max(abs(th[2] - g0) for th in ends)
+        mt, mgt = max(th[0] for th in ends), max(th[2] for th in ends)
+        g, la, tl = par.gravity, par.upper_arm_length, par.torque_limit
+        fc, W, b = float(mm.coulomb_friction), float(mm.disturbance_bound), float(mm.viscous_friction)
+        r3 = math.sqrt(3.0)
+        ga, gn = g * la * r3, g * math.sqrt(lam_hi)
+        terms = {
+            "torque": phi_max * r3 * tl,
+            "friction, w_ext": (1.0 + phi_max) * (r3 * fc + W + b * V_m),
+            "gravity": dmg * ga + dm * gn + phi_max * (mgt * ga + mt * gn),
+            "Coriolis": (dm + phi_max * mt) / m0 * K_c * V_m * V_m,
+        }
+        bound = sum(terms.values()) * (1.0 + 1e-12)
+        return bound, ", ".join(f"{k} {v:.4g}" for k, v in terms.items()) + f" N m (phi_max = {phi_max:.4g})"
 
     # ------------------------------------------------------------ running one bound
     def compute(self, name: str, *, sampled: Bound | None = None, V_m: float | None = None,
@@ -700,25 +965,30 @@ class RigorousEngine:
             return RigorousBound("mu", "max", best, cert, kc.boxes, kc.seconds, (cert - best) <= tol * best,
                                  tol, "K_c enclosure times V_m (C is linear in qd)")
         if name == "l_d":
-            raise ConfigError("l_d has no certified enclosure in this version (see RigorousBounds.notes)")
+            raise ConfigError("l_d is enclosed from beta1, beta2 and K_c: use rigorous_bounds (or disturbance_bound)")
         sense = "min" if name == "beta1" else "max"
         sign = -1.0 if sense == "min" else 1.0
         init = sign * sampled.value if sampled is not None else -math.inf
         if name in ("beta1", "beta2"):
             upper, point = self._eig_upper(sense), self._eig_point(sense)
-            method = "interval M (mean-value form), Weyl/Rohn eigenvalue bound, rho(D) <= ||D||_inf"
+            method = ("M(q(u)) in the second-order mean-value form (Jacobian in affine arithmetic); extreme "
+                      "eigenvalues of the linear part at the noise vertices (concave/convex), Weyl for the rest")
         elif name == "K_G":
             upper, point = self._gravity_upper(), self._gravity_point
             method = "interval G (mean-value form), farthest corner of the interval vector"
         elif name == "K_c":
             upper, point = self._coriolis_upper(), self._coriolis_point
-            lo = np.concatenate([lo, [0.0, -math.pi / 2]])
-            hi = np.concatenate([hi, [math.pi, math.pi / 2]])
-            method = ("interval C(q, v), v on the half sphere; ||C||_2 <= ||C_c||_2 + "
-                      "sqrt(||D||_1 ||D||_inf)")
+            lo = np.array([np.concatenate([lo, [-1.0, -1.0, f]]) for f in range(3)])
+            hi = np.array([np.concatenate([hi, [1.0, 1.0, f]]) for f in range(3)])
+            method = ("C = sum_m v_m C_m, C_m(q(u)) enclosed by the second-order mean-value form (Jacobian in "
+                      "affine arithmetic) over the workspace coordinates; v on three faces of the cube "
+                      "(||C(-v)|| = ||C(v)||), each face rectangle projected onto its centre's tangent plane, "
+                      "||C(v)|| <= max over its corners and the noise vertices (convexity); "
+                      "||A + E||_2 <= ||A||_2 + ||E||_2")
         else:
             raise ConfigError(f"no rigorous bound for {name!r}")
-        res = branch_and_bound(upper, point, lo, hi, best=init, tol=tol, max_boxes=max_boxes, progress=prog)
+        res = branch_and_bound(upper, point, lo, hi, best=init, tol=tol, max_boxes=max_boxes, progress=prog,
+                               batch=4 * _BATCH if name == "K_c" else _BATCH)
         if prog is not None:
             sys.stderr.write("\r" + " " * 70 + "\r")
         cert = res.certified
@@ -783,8 +1053,7 @@ def rigorous_bounds(bounds: Bounds, engine: BoundsEngine, *, names: Sequence[str
     tol : float
         Gap of each branch-and-bound.
     max_boxes : int, optional
-        Budget of each branch-and-bound (default :data:`DEFAULT_MAX_BOXES`, and
-        :data:`DEFAULT_MAX_BOXES_K_C` for K_c and mu).
+        Budget of each branch-and-bound (default :data:`DEFAULT_MAX_BOXES`).
     alpha_fine : (qd, qdd, h), optional
         The trajectory resampled at step h, for alpha between samples.
     show_progress : bool, optional
@@ -799,21 +1068,34 @@ def rigorous_bounds(bounds: Bounds, engine: BoundsEngine, *, names: Sequence[str
     show = sys.stderr.isatty() if show_progress is None else show_progress
     rig = RigorousEngine(engine)
     order = [n for n in ("beta1", "beta2", "K_c", "K_G", "mu") if bounds.get(n) is not None]
+    want_ld = bounds.l_d is not None and bounds.V_m is not None and (names is None or "l_d" in names)
     if names is not None:
         order = [n for n in order if n in names]
     notes = []
-    if bounds.l_d is not None:
-        notes.append("l_d: no certified enclosure in this version (21 dimensions: workspace, joint speed "
-                     "ball, six masses, torque, Coulomb and w_ext); a verdict that needs it is not certified")
     out: dict[str, RigorousBound] = {}
     V_m = bounds.V_m.value if bounds.V_m is not None else None
     if "mu" in order and "K_c" not in order:
         order.insert(order.index("mu"), "K_c")  # mu is K_c's enclosure times V_m
+    if want_ld:  # l_d is bounded from the enclosures of beta1, beta2 and K_c
+        order = [n for n in ("beta1", "beta2", "K_c") if n not in order] + order
     for n in order:
-        budget = max_boxes if max_boxes is not None else (
-            DEFAULT_MAX_BOXES_K_C if n in ("K_c", "mu") else DEFAULT_MAX_BOXES)
+        budget = max_boxes if max_boxes is not None else DEFAULT_MAX_BOXES
         out[n] = rig.compute(n, sampled=bounds.get(n), V_m=V_m, tol=tol, max_boxes=budget,
                              show_progress=show, K_c=out.get("K_c"))
+    if want_ld:
+        t1 = time.perf_counter()
+        b1, b2, kc = out["beta1"], out["beta2"], out["K_c"]
+        if all(math.isfinite(b.certified) for b in (b1, b2, kc)):
+            cert, terms = rig.disturbance_bound(b1.certified, b2.certified, kc.certified, V_m)
+            best = bounds.l_d.value
+            out["l_d"] = RigorousBound(
+                "l_d", "max", best, cert, 0, time.perf_counter() - t1, cert - best <= tol * best, tol,
+                "from the certified beta1, beta2, K_c and the structure of Codourey's model (triangle "
+                "inequality between the terms, see RigorousEngine.disturbance_bound): " + terms)
+            notes.append("l_d: its certified bound adds the torque, friction, gravity and Coriolis terms by the "
+                         "triangle inequality; the best point value is the sampled one (not within the gap)")
+        else:
+            notes.append("l_d: no certified bound (beta1, beta2 or K_c has no finite enclosure)")
     if names is not None:
         out = {k: v for k, v in out.items() if k in names}
     if bounds.alpha is not None and alpha_fine is not None and (names is None or "alpha" in names):
@@ -924,33 +1206,34 @@ REPORT_MAX_BOXES = 60_000
 def report_section(study: Any) -> list[Any]:
     """The report's section: certified bounds next to the sampled ones, and the verdict on the certified side.
 
-    The cheap setting keeps ``make report`` short: beta2 and K_G (about 2 s together, one
-    computation for both cases, as they depend on the workspace only) and alpha per case
-    (resampled trajectory); beta1 (tens of seconds), K_c and mu (no 2 % gap within any
-    budget tried) and l_d (no enclosure) are left to ``delta-ctrl certify --rigorous``. The
-    verdict uses the certified side, so it cannot be "certified" while a bound lacks an
-    enclosure: it says which.
+    The cheap setting keeps ``make report`` short: beta1, beta2 and K_G (about 2 s together,
+    one computation for both cases, as they depend on the workspace only) and alpha per case
+    (resampled trajectory); K_c, mu and l_d (K_c's branch-and-bound takes about a minute;
+    mu and l_d follow from it) are left to ``delta-ctrl certify --rigorous``. The verdict
+    uses the certified side, so it cannot be "certified" while a bound lacks an enclosure:
+    it says which.
     """
     from .tables import Heading, Paragraph  # noqa: PLC0415
     from .trajectory import case_trajectory  # noqa: PLC0415
 
     out: list[Any] = [Paragraph(
         "The sampled bounds estimate a maximum from below (beta1's minimum from above). Here the bounds are "
-        "enclosed by interval branch-and-bound over the model's CasADi graph (outward rounding, mean-value form, "
-        "gap 2 %), and the verdict uses the certified side. The report computes the cheap ones (beta2, K_G, alpha); "
-        "'delta-ctrl certify --rigorous' computes all it can.")]
+        "enclosed by branch-and-bound over the model's CasADi graph (outward-rounded interval and affine "
+        "arithmetic, second-order mean-value forms, gap 2 %), and the verdict uses the certified side. The report "
+        "computes the quick ones (beta1, beta2, K_G, alpha); 'delta-ctrl certify --rigorous' computes every one, "
+        "K_c, mu and l_d included (K_c's branch-and-bound takes about a minute).")]
     shared: RigorousBounds | None = None
     for c, cs in study.cases.items():
         b = cs.certificate.bounds
         if shared is None:
-            shared = rigorous_bounds(b, study.engine, names=("beta2", "K_G"), max_boxes=REPORT_MAX_BOXES,
+            shared = rigorous_bounds(b, study.engine, names=("beta1", "beta2", "K_G"), max_boxes=REPORT_MAX_BOXES,
                                      show_progress=False)
         fine = case_trajectory(c, model=study.model, dt=cs.trajectories["paper"].dt / 20
                                if "paper" in cs.trajectories else 5e-5)
         alpha = rigorous_bounds(b, study.engine, names=("alpha",), alpha_fine=(fine.qd, fine.qdd, fine.dt),
                                 show_progress=False)
         rig = RigorousBounds({**shared.bounds, **alpha.bounds}, shared.tolerance, shared.seconds + alpha.seconds,
-                             ("beta1, K_c, mu: computed by 'delta-ctrl certify --rigorous' only (not in the report)",
+                             ("K_c, mu, l_d: computed by 'delta-ctrl certify --rigorous' only (not in the report)",
                               *shared.notes))
         verdict = rigorous_verdict(cs.certificate.gains, b.values(), rig)
         out += [Heading(f"Case {c}"), rig.table(b.values()),

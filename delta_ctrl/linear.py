@@ -84,6 +84,15 @@ __all__ = [
     "frequency_grid",
     "largest_stable_period",
     "largest_stable_delay",
+    "loops_at_a_time",
+    "StabilityRequirement",
+    "StabilityFigures",
+    "LoopScreen",
+    "linear_gain_arrays",
+    "grid_margins",
+    "DEFAULT_GAIN_MARGIN",
+    "DEFAULT_PHASE_MARGIN",
+    "DEFAULT_SPECTRAL_RADIUS",
     "analyse_point",
     "workspace_corners",
     "operating_points",
@@ -184,10 +193,7 @@ def linear_gains(gains: Gains, spec: ControllerSpec | None = None, switching: st
     p = parameter_vector(gains, spec.boundary_layer)
     if switching == "excluded":
         p[PARAMETER_NAMES.index("h")] = 0.0
-    e, ed = ca.SX.sym("e", n), ca.SX.sym("ed", n)
-    tau = control_torque(spec, e, ed, ca.DM(p))
-    jac = ca.Function("law_jacobians", [e, ed], [ca.jacobian(tau, e), ca.jacobian(tau, ed)])
-    kp, kd = jac(np.zeros(n), np.zeros(n))
+    kp, kd = _law_jacobians(spec, n)(np.zeros(n), np.zeros(n), p)
     return LinearGains(np.array(kp, dtype=float), np.array(kd, dtype=float), spec.law, switching)
 
 
@@ -538,13 +544,35 @@ def joint_responses(loop: SampledLoop, omega: NDArray[np.float64]) -> NDArray[np
     ndarray
     """
     Lw = np.moveaxis(np.asarray(loop.open_loop().frequency_response(omega).frdata), -1, 0)  # (w, n, n)
-    n = loop.n
-    out = np.empty((n, len(omega)), dtype=complex)
-    for i in range(n):
-        E = np.eye(n)
-        E[i, i] = 0.0
-        out[i] = np.linalg.solve(np.eye(n) + Lw @ E, Lw)[:, i, i]
-    return out
+    return np.moveaxis(loops_at_a_time(Lw), -1, 0)
+
+
+def loops_at_a_time(Lw: NDArray[np.complex128]) -> NDArray[np.complex128]:
+    """The joint loops ``L_i`` of MIMO return ratios ``Lw`` (..., n, n): shape (..., n).
+
+    ``L_i = [(1 + L E_i)^-1 L]_ii``, the loop broken at joint i with the others closed, is
+    ``1 / [(1 + L)^-1]_ii - 1``: the (i, i) entry of the sensitivity is the inverse of the
+    Schur complement ``1 + L_ii - L_io (1 + L_oo)^-1 L_oi = 1 + L_i``. One inverse serves every
+    joint and any batch shape.
+
+    Parameters
+    ----------
+    Lw : ndarray, shape (..., n, n)
+
+    Returns
+    -------
+    ndarray, shape (..., n)
+    """
+    n = Lw.shape[-1]
+    M = np.eye(n) + Lw
+    if n == 3:  # the Delta robot: cofactors in closed form, ~20x faster than a batched inverse
+        cof = np.stack([M[..., 1, 1] * M[..., 2, 2] - M[..., 1, 2] * M[..., 2, 1],
+                        M[..., 0, 0] * M[..., 2, 2] - M[..., 0, 2] * M[..., 2, 0],
+                        M[..., 0, 0] * M[..., 1, 1] - M[..., 0, 1] * M[..., 1, 0]], axis=-1)
+        det = (M[..., 0, 0] * cof[..., 0] - M[..., 0, 1] * (M[..., 1, 0] * M[..., 2, 2] - M[..., 1, 2] * M[..., 2, 0])
+               + M[..., 0, 2] * (M[..., 1, 0] * M[..., 2, 1] - M[..., 1, 1] * M[..., 2, 0]))
+        return det[..., None] / cof - 1.0
+    return 1.0 / np.diagonal(np.linalg.inv(M), axis1=-2, axis2=-1) - 1.0
 
 
 def margins_from_response(resp: ArrayLike, omega: ArrayLike, nyquist: complex | None = None,
@@ -696,6 +724,335 @@ def largest_stable_delay(plant: LinearPlant, gains: LinearGains, chain: SensorCh
             return d
         d = k
     return d
+
+
+# ---------------------------------------------------------------------------- many gains at once
+#: The stability the tuner asks of the sampled loop by default: 6 dB of gain margin either
+#: way, 30 deg of phase margin, and every closed-loop pole inside |z| <= 0.9999 (a decay
+#: time constant of at most T / 1e-4 = 10 s at 1 kHz: a weak requirement on purpose, since
+#: slow well-damped modes near z = 1 are not a fragility; the margins are the robustness).
+DEFAULT_GAIN_MARGIN, DEFAULT_PHASE_MARGIN, DEFAULT_SPECTRAL_RADIUS = 2.0, 30.0, 0.9999
+
+
+@dataclass(frozen=True)
+class StabilityRequirement:
+    """What a gain set's sampled loop must have at every operating point (the tuner's constraint).
+
+    Per point and joint loop (broken at that joint's torque, the others closed): every phase
+    crossover's gain margin at least ``gain_margin`` or at most ``1 / gain_margin`` (the loop
+    tolerates its gain scaled by any factor in [1/g, g]); every gain crossover's phase margin
+    at least ``phase_margin`` [deg]; and the closed loop's spectral radius at most
+    ``spectral_radius``.
+    """
+
+    gain_margin: float = DEFAULT_GAIN_MARGIN
+    phase_margin: float = DEFAULT_PHASE_MARGIN
+    spectral_radius: float = DEFAULT_SPECTRAL_RADIUS
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.gain_margin) and self.gain_margin >= 1.0):
+            raise ConfigError(f"the least gain margin must be a number >= 1, got {self.gain_margin!r}")
+        if not (math.isfinite(self.phase_margin) and 0.0 <= self.phase_margin < 180.0):
+            raise ConfigError(f"the least phase margin must be in [0, 180) deg, got {self.phase_margin!r}")
+        if not (math.isfinite(self.spectral_radius) and 0.0 < self.spectral_radius <= 1.0):
+            raise ConfigError(f"the largest spectral radius must be in (0, 1], got {self.spectral_radius!r}")
+
+    def violation(self, spectral_radius: ArrayLike, gain_margin: ArrayLike, phase_margin: ArrayLike
+                  ) -> NDArray[np.float64]:
+        """The relative violation (0: met), elementwise.
+
+        The sum of ``max(0, rho - rho_max) / (1 - rho_max + 1e-3)``, ``max(0, 1 - ln(g) / ln(g_min))``
+        (g the two-sided gain margin, >= 1) and ``max(0, (phi_min - phi) / max(phi_min, 1 deg))``.
+
+        Parameters
+        ----------
+        spectral_radius, gain_margin, phase_margin : array_like
+            Worst values (:attr:`StabilityFigures`): rho, the two-sided gain margin g >= 1,
+            the least phase margin [deg].
+
+        Returns
+        -------
+        ndarray
+        """
+        rho, g, pm = (np.asarray(a, dtype=float) for a in (spectral_radius, gain_margin, phase_margin))
+        v = np.maximum(0.0, rho - self.spectral_radius) / (1.0 - self.spectral_radius + 1e-3)
+        if self.gain_margin > 1.0:
+            v = v + np.maximum(0.0, 1.0 - np.log(np.maximum(g, 1.0)) / math.log(self.gain_margin))
+        return v + np.maximum(0.0, (self.phase_margin - pm) / max(self.phase_margin, 1.0))
+
+    def describe(self) -> str:
+        """One line for people.
+
+        Returns
+        -------
+        str
+        """
+        return (f"gain margin >= {self.gain_margin:g} ({20 * math.log10(self.gain_margin):.3g} dB) either way, "
+                f"phase margin >= {self.phase_margin:g} deg, spectral radius <= {self.spectral_radius:g}")
+
+    def as_dict(self) -> dict[str, float]:
+        """Plain dict for JSON.
+
+        Returns
+        -------
+        dict
+        """
+        return {"gain_margin": self.gain_margin, "phase_margin_deg": self.phase_margin,
+                "spectral_radius": self.spectral_radius}
+
+
+@dataclass(frozen=True)
+class StabilityFigures:
+    """Worst figures of many gain sets over the screen's points and joints (arrays of one entry per set)."""
+
+    spectral_radius: NDArray[np.float64]
+    """Largest closed-loop spectral radius over the points."""
+    gain_margin: NDArray[np.float64]
+    """Two-sided gain margin, the least over points and joints of ``min(g_up, 1 / g_low)`` (>= 1; inf: none)."""
+    gain_margin_upper: NDArray[np.float64]
+    """Least gain margin above 1 (inf: no such phase crossover)."""
+    gain_margin_lower: NDArray[np.float64]
+    """Largest gain margin below 1 (0: none)."""
+    phase_margin: NDArray[np.float64]
+    """Least phase margin over every gain crossover [deg] (inf: no crossover)."""
+    worst_point: NDArray[np.int64]
+    """Index of the point with the least two-sided gain margin or phase margin ratio (see :meth:`LoopScreen.figures`)."""
+
+    def row(self, k: int) -> dict[str, float]:
+        """The figures of gain set ``k`` as a dict (inf as None).
+
+        Parameters
+        ----------
+        k : int
+
+        Returns
+        -------
+        dict
+        """
+        return {name: _finite(float(getattr(self, name)[k])) for name in
+                ("spectral_radius", "gain_margin", "gain_margin_upper", "gain_margin_lower", "phase_margin")}
+
+
+@lru_cache(maxsize=16)
+def _law_jacobians(spec: ControllerSpec, n: int) -> ca.Function:
+    e, ed = ca.SX.sym("e", n), ca.SX.sym("ed", n)
+    p = ca.SX.sym("p", len(PARAMETER_NAMES))
+    tau = control_torque(spec, e, ed, p)
+    return ca.Function("law_jacobians", [e, ed, p], [ca.jacobian(tau, e), ca.jacobian(tau, ed)])
+
+
+def linear_gain_arrays(gains: Sequence[Gains], spec: ControllerSpec | None = None, n: int = 3
+                       ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The diagonals of :func:`linear_gains` (switching term excluded) for many gain sets at once.
+
+    Parameters
+    ----------
+    gains : sequence of Gains
+    spec : ControllerSpec, optional
+        The law (default NPD-SMC with sign).
+    n : int
+        Number of joints.
+
+    Returns
+    -------
+    (ndarray, ndarray), each shape (len(gains), n)
+        K_p and K_d of every set [N m/rad], [N m s/rad].
+
+    Raises
+    ------
+    ConfigError
+        If a law's linear part is not diagonal (the screen scales the loop's rows).
+    """
+    spec = spec or ControllerSpec()
+    if not gains:
+        return np.zeros((0, n)), np.zeros((0, n))
+    P = np.array([parameter_vector(g, spec.boundary_layer) for g in gains], dtype=float)
+    P[:, PARAMETER_NAMES.index("h")] = 0.0
+    N = P.shape[0]
+    jp, jd = _law_jacobians(spec, n).map(N)(np.zeros(n), np.zeros(n), P.T)  # each (n, n N)
+    kp, kd = (np.asarray(a, dtype=float).reshape(n, N, n).transpose(1, 0, 2) for a in (jp, jd))
+    diag_p, diag_d = np.einsum("kii->ki", kp), np.einsum("kii->ki", kd)
+    if np.any(kp - diag_p[:, :, None] * np.eye(n)) or np.any(kd - diag_d[:, :, None] * np.eye(n)):
+        raise ConfigError("the law's linear part is not diagonal: the screen scales the loop's rows per joint")
+    return diag_p, diag_d
+
+
+def grid_margins(resp: ArrayLike, nyquist: ArrayLike | None = None) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Gain and phase margins of many loops from their responses on one grid, vectorised.
+
+    The crossings of :func:`margins_from_response` (python-control's ``stability_margins``)
+    bracketed on the grid the same way (a sign change of log |L| for a gain crossover; of
+    the angle of -L, with Re L <= 0 at the bracket's start, for a phase crossover), then
+    interpolated linearly between the two grid points (log |L| and the phase; linear in log
+    frequency on :func:`frequency_grid`) instead of by a spline and brentq.
+
+    Parameters
+    ----------
+    resp : array_like of complex, shape (..., W)
+        L(exp(j w T)) on increasing frequencies below the Nyquist frequency.
+    nyquist : array_like of complex, shape (...), optional
+        L(-1): a phase crossover when real and negative.
+
+    Returns
+    -------
+    (ndarray, ndarray, ndarray), each shape (...)
+        The least gain margin above 1 (inf: none), the largest below 1 (0: none), and the least
+        phase margin over the gain crossovers [deg] (inf: none).
+    """
+    L = np.asarray(resp, dtype=complex)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        f = np.log(np.abs(L))
+        f0, f1 = f[..., :-1], f[..., 1:]
+        gc = np.sign(f0) != np.sign(f1)
+        t = np.where(gc, f0 / np.where(gc, f0 - f1, 1.0), 0.0)
+        phase = np.angle(L[..., :-1]) + t * np.angle(L[..., 1:] / L[..., :-1])
+        pm = np.where(gc, np.remainder(np.degrees(phase), 360.0) - 180.0, np.inf)
+        g = np.angle(-L)
+        g0, g1 = g[..., :-1], g[..., 1:]
+        pc = (np.sign(g0) != np.sign(g1)) & (L[..., :-1].real <= 0) & (np.abs(g0 - g1) < math.pi)
+        s = np.where(pc, g0 / np.where(pc, g0 - g1, 1.0), 0.0)
+        gm = np.where(pc, np.exp(-(f0 + s * (f1 - f0))), np.nan)
+    if nyquist is not None:
+        Ln = np.asarray(nyquist, dtype=complex)
+        neg = (Ln.real < 0) & (np.abs(Ln.imag) <= 1e-9 * np.abs(Ln))
+        with np.errstate(divide="ignore"):
+            gm = np.concatenate([gm, np.where(neg, 1.0 / np.abs(Ln), np.nan)[..., None]], axis=-1)
+    up = np.min(np.where(gm > 1.0, gm, np.inf), axis=-1)
+    low = np.max(np.where(gm < 1.0, gm, 0.0), axis=-1)
+    return up, low, np.min(pm, axis=-1)
+
+
+class LoopScreen:
+    """The sampled loop at fixed operating points for many (K_p, K_d) at once: the tuner's stability check.
+
+    Built once per plant and set of points from :func:`build_loop` with unit gains, i.e.
+    the loop ``delta-ctrl linear`` analyses. The closed-loop state matrix is affine in the
+    gains, ``A = A_0 + sum_j K_p,j A_p,j + K_d,j A_d,j`` (the feedback part's C and D are
+    linear in them and the forward path has no feedthrough), and the return ratio at the
+    torque is ``L = diag(K_p) L_p + diag(K_d) L_d`` (row i of the feedback part is
+    ``K_p,i q_i + K_d,i v_i``). Per gain set the spectral radius is the largest |eigenvalue|
+    of a stack of matrices, and the margins those of the joint loops (:func:`loops_at_a_time`)
+    on :func:`frequency_grid` by :func:`grid_margins`.
+
+    Parameters
+    ----------
+    plants : sequence of LinearPlant
+        The plant linearised at each point (and realisation).
+    chain : SensorChain
+        Velocity estimate and computation delay.
+    dt : float
+        Control period [s].
+    names : sequence of str, optional
+        Names of the points (messages).
+
+    Raises
+    ------
+    ConfigError
+        On no point, plants of different sizes, or a bad period.
+    """
+
+    def __init__(self, plants: Sequence[LinearPlant], chain: SensorChain, dt: float,
+                 names: Sequence[str] | None = None) -> None:
+        if not plants:
+            raise ConfigError("a loop screen needs at least one operating point")
+        n = plants[0].n
+        if any(lp.n != n for lp in plants):
+            raise ConfigError("every plant of a loop screen needs the same number of joints")
+        self.n, self.dt, self.chain = n, float(dt), chain
+        self.names = tuple(names) if names is not None else tuple(f"point {k + 1}" for k in range(len(plants)))
+        self.omega = frequency_grid(dt)
+        w = np.append(self.omega, math.pi / dt)
+        Z, I = np.zeros((n, n)), np.eye(n)
+
+        def unit(kp: NDArray[np.float64], kd: NDArray[np.float64]) -> LinearGains:
+            return LinearGains(kp, kd, "unit", "excluded")
+
+        def E(j: int) -> NDArray[np.float64]:
+            m = np.zeros((n, n))
+            m[j, j] = 1.0
+            return m
+
+        A0, Ap, Ad, Lp, Ld = [], [], [], [], []
+        with single_blas_thread():
+            for lp in plants:
+                a0 = np.asarray(build_loop(lp, unit(Z, Z), chain, dt).closed_loop().A)
+                A0.append(a0)
+                Ap.append([np.asarray(build_loop(lp, unit(E(j), Z), chain, dt).closed_loop().A) - a0 for j in range(n)])
+                Ad.append([np.asarray(build_loop(lp, unit(Z, E(j)), chain, dt).closed_loop().A) - a0 for j in range(n)])
+                for K, out in (((I, Z), Lp), ((Z, I), Ld)):
+                    resp = build_loop(lp, unit(*K), chain, dt).open_loop().frequency_response(w).frdata
+                    out.append(np.moveaxis(np.asarray(resp), -1, 0))  # (W + 1, n, n)
+        self.A0, self.Ap, self.Ad = np.array(A0), np.array(Ap), np.array(Ad)
+        self.Lp, self.Ld = np.array(Lp), np.array(Ld)
+
+    @classmethod
+    def at_points(cls, model: DeltaModel, plants: Sequence[PlantSpec], points: Sequence[Any],
+                  dt: float = 1e-3) -> "LoopScreen":
+        """The screen of ``plants`` (one sensor chain) linearised at each of ``points``.
+
+        Parameters
+        ----------
+        model : DeltaModel
+            The nominal model.
+        plants : sequence of PlantSpec
+            Realisations sharing one sensor chain and delay.
+        points : sequence of OperatingPoint
+            From :func:`operating_points`.
+        dt : float
+            Control period [s].
+
+        Returns
+        -------
+        LoopScreen
+
+        Raises
+        ------
+        ConfigError
+            If the plants' sensor chains differ.
+        """
+        chains = {SensorChain.from_plant(p) for p in plants}
+        if len(chains) != 1:
+            raise ConfigError("the plants of one loop screen must share their velocity estimate and delay")
+        lin = [linearise_plant(model, pl, pt.q, pt.qd, pt.qdd) for pl in plants for pt in points]
+        names = [pt.name if len(plants) == 1 else f"{pt.name} ({pl.name})" for pl in plants for pt in points]
+        return cls(lin, chains.pop(), dt, names)
+
+    def figures(self, kp: ArrayLike, kd: ArrayLike,
+                requirement: StabilityRequirement | None = None) -> tuple[StabilityFigures, NDArray[np.float64]]:
+        """The worst figures of each gain set over the points and joints, and the requirement's violation.
+
+        Parameters
+        ----------
+        kp, kd : array_like, shape (C, n)
+            The diagonals of K_p and K_d (:func:`linear_gain_arrays`).
+        requirement : StabilityRequirement, optional
+            Default :class:`StabilityRequirement` ().
+
+        Returns
+        -------
+        (StabilityFigures, ndarray of shape (C,))
+            ``worst_point`` is the point of the largest violation (of the least phase margin
+            when every point meets the requirement).
+        """
+        req = requirement or StabilityRequirement()
+        kp, kd = np.atleast_2d(np.asarray(kp, dtype=float)), np.atleast_2d(np.asarray(kd, dtype=float))
+        C, P = kp.shape[0], len(self.names)
+        rho, up, low, pm = np.empty((C, P)), np.empty((C, P)), np.empty((C, P)), np.empty((C, P))
+        with single_blas_thread():
+            for k in range(P):
+                A = self.A0[k] + np.einsum("cj,jab->cab", kp, self.Ap[k]) + np.einsum("cj,jab->cab", kd, self.Ad[k])
+                rho[:, k] = np.max(np.abs(np.linalg.eigvals(A)), axis=-1)
+                Lw = kp[:, None, :, None] * self.Lp[k] + kd[:, None, :, None] * self.Ld[k]  # (C, W + 1, n, n)
+                Li = np.moveaxis(loops_at_a_time(Lw), -1, 1)  # (C, n, W + 1)
+                u, lo, ph = grid_margins(Li[..., :-1], Li[..., -1])
+                up[:, k], low[:, k], pm[:, k] = u.min(axis=1), lo.max(axis=1), ph.min(axis=1)
+        with np.errstate(divide="ignore"):
+            two = np.minimum(up, np.where(low > 0, 1.0 / low, np.inf))
+        v = req.violation(rho, two, pm)  # (C, P)
+        worst = np.where(v.max(axis=1) > 0, np.argmax(v, axis=1), np.argmin(pm, axis=1))
+        figs = StabilityFigures(rho.max(axis=1), two.min(axis=1), up.min(axis=1), low.max(axis=1), pm.min(axis=1),
+                                worst.astype(np.int64))
+        return figs, req.violation(figs.spectral_radius, figs.gain_margin, figs.phase_margin)
 
 
 # ---------------------------------------------------------------------------- one point

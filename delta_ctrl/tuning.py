@@ -16,8 +16,18 @@ The design loop of the workbench closed around the batched simulator:
 - **Constraints**: the peak |tau| of the *commanded* torque (before the actuators' limit)
   at most tau_max; no divergence (a diverging candidate is infeasible, never an error);
   with ``certified``, inequalities (15)-(17) with the bounds evaluated at the candidate's
-  lambda (alpha of (9) along the trajectory) and margin >= 0. Infeasible candidates
-  rank behind every feasible one, by their violation (Deb's rule, as a penalty).
+  lambda (alpha of (9) along the trajectory) and margin >= 0; and **stability of the
+  sampled loop** (:class:`~delta_ctrl.linear.StabilityRequirement`, default gain margin
+  >= 2 (6 dB) either way, phase margin >= 30 deg, spectral radius <= 0.9999): the law's
+  linear part at small errors (switching term excluded) in the loop ``delta-ctrl linear``
+  analyses -- ZOH at the control period, the computation delay, the velocity filter, the
+  true robot of each plant realisation linearised at home, the workspace's corners, the
+  beta2 and mu argmax points and 20 points of the motion -- checked for a whole generation
+  at once by :class:`~delta_ctrl.linear.LoopScreen` *before* simulating: a candidate that
+  fails it is infeasible and not run. The nonlinear run alone cannot be trusted here: a
+  loop at the edge of stability (spectral radius 1.008 with the 1-sample delay) still
+  tracks well for the few seconds of a run. Infeasible candidates rank behind every
+  feasible one, by their violation (Deb's rule, as a penalty).
 - **Optimizer**: SciPy's differential evolution (``vectorized=True``): a whole
   generation is one batch of (candidate x realisation) runs through
   :meth:`~delta_ctrl.simulate.Simulator.run_many`, i.e. one ``Function.map`` call per
@@ -55,6 +65,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .controllers import LAW_TITLES, PARAMETER_NAMES, ControllerSpec, DEFAULT_BOUNDARY_LAYER
+from .linear import LoopScreen, StabilityRequirement
 from .errors import ConfigError
 from .gains import RANGES, Gains
 from .mismatch import MASS_FIELDS, Mismatch
@@ -96,6 +107,9 @@ LOG_SCALE: frozenset[str] = frozenset({"kp0", "kd0", "kp_min", "kp_max", "kd_min
 
 #: Encoder offsets (times plant realisations) per candidate in the search.
 DEFAULT_SEARCH_ENSEMBLE = 8
+#: Sobol samples locating the beta2 and mu points of the stability screen: ``delta-ctrl
+#: linear``'s default, so that the screen's points are the ones that command analyses.
+LINEAR_SAMPLES = 10**4
 #: The shortest hold of the search [s] and the factor c of c / rate (see the module docstring).
 MIN_SEARCH_HOLD, HOLD_TIME_CONSTANTS = 0.25, 4.0
 #: Objective of an infeasible candidate: 1 (above any feasible RMSE [m]) plus v / (1 + v) for
@@ -276,7 +290,10 @@ class Evaluation:
     violation: float
     """0 when feasible; else the sum of the relative constraint violations."""
     hold: float
-    """The hold before the motion used [s]."""
+    """The hold before the motion used [s] (nan: not run)."""
+    stability: dict[str, Any] | None = None
+    """Worst sampled-loop figures over the screen's points (:meth:`~delta_ctrl.linear.StabilityFigures.row`,
+    plus ``point``, the worst one, and ``violation``); None without a stability requirement."""
     runs: tuple[SimResult, ...] = ()
     """The runs (motion only), kept by :meth:`TuningProblem.verify` when asked (for figures)."""
 
@@ -284,6 +301,16 @@ class Evaluation:
     def feasible(self) -> bool:
         """No divergence and every constraint met."""
         return self.diverged is None and self.violation == 0.0
+
+    @property
+    def simulated(self) -> bool:
+        """Whether the candidate was run (the stability screen rejects before running)."""
+        return bool(self.summary) or self.diverged is not None
+
+    @property
+    def stable(self) -> bool:
+        """The sampled loop meets the stability requirement (True without one)."""
+        return self.stability is None or self.stability["violation"] == 0.0
 
     @property
     def objective(self) -> float:
@@ -304,7 +331,7 @@ class Evaluation:
         return {"gains": self.gains.as_dict(), "boundary_layer": self.boundary_layer, **self.summary,
                 "peak_command": self.peak_command, "saturated_fraction": self.saturated_fraction,
                 "diverged": self.diverged, "margins": self.margins, "violation": self.violation,
-                "feasible": self.feasible, "hold": self.hold}
+                "feasible": self.feasible, "hold": self.hold, "stability": self.stability}
 
 
 class TuningProblem:
@@ -345,6 +372,9 @@ class TuningProblem:
         :func:`search_hold` and the comparison's protocol).
     verify_ensemble : int, optional
         Encoder offsets of the verification (default compare's 16).
+    stability : StabilityRequirement or None, optional
+        What the sampled loop must have at every point of the screen (default
+        :class:`~delta_ctrl.linear.StabilityRequirement` ()); None: no stability constraint.
 
     Raises
     ------
@@ -360,7 +390,7 @@ class TuningProblem:
         base: Gains | None = None, certificate: tuple[Mapping[str, float], NDArray[np.float64], NDArray[np.float64]] | None = None,
         certified: bool = False, search_ensemble: int = DEFAULT_SEARCH_ENSEMBLE,
         plants: Sequence[PlantSpec] | None = None, seed: int = 0, lead_in: float | None = None,
-        verify_ensemble: int = 16,
+        verify_ensemble: int = 16, stability: StabilityRequirement | None = StabilityRequirement(),
     ) -> None:
         self.model, self.plant, self.motion, self.spec = model, plant, motion, spec
         self.base = base or Gains.paper()
@@ -386,6 +416,64 @@ class TuningProblem:
         self.search_offsets = list(rng.uniform(0.0, 1.0, (n_off, 3)) * plant.encoder_resolution)
         self.verify_ensemble = int(verify_ensemble)
         self.evaluations = 0
+        self.stability = stability
+        self._screen: LoopScreen | None = None
+        self._points: list[Any] | None = None
+
+    @property
+    def screen(self) -> LoopScreen | None:
+        """The stability screen (built at first use, about 2 s): every plant realisation at the
+        operating points ``delta-ctrl linear`` analyses for this motion; None without a requirement."""
+        if self.stability is None:
+            return None
+        if self._screen is None:
+            self._screen = LoopScreen.at_points(self.model, self.plants, self.screen_points(), dt=self.sim.dt)
+        return self._screen
+
+    def screen_points(self) -> list[Any]:
+        """The operating points of the stability screen: all of :data:`~delta_ctrl.linear.POINT_KINDS`.
+
+        Home, the default workspace's corners, the beta2 and mu argmax points
+        (:data:`LINEAR_SAMPLES` Sobol samples) and points of the motion, as
+        :func:`delta_ctrl.linear.operating_points` gives them (a motion without accelerations,
+        e.g. a :class:`~delta_ctrl.simulate.Reference`, is linearised at qdd = 0).
+
+        Returns
+        -------
+        list of OperatingPoint
+        """
+        from types import SimpleNamespace
+
+        from .linear import POINT_KINDS, operating_points
+
+        if self._points is None:
+            m = self.motion
+            motion = m if hasattr(m, "qdd") else SimpleNamespace(t=m.t, q=m.q, qd=m.qd, x=m.x, qdd=np.zeros_like(m.q))
+            self._points = operating_points(self.model, POINT_KINDS, trajectory=motion, samples=LINEAR_SAMPLES)
+        return list(self._points)
+
+    def stability_of(self, candidates: Sequence[tuple[Gains, float]]) -> list[dict[str, Any] | None]:
+        """The sampled-loop figures of candidates (gains, phi) by the screen, with their violation.
+
+        Parameters
+        ----------
+        candidates : sequence of (Gains, float)
+
+        Returns
+        -------
+        list of dict or None
+            Per candidate :meth:`~delta_ctrl.linear.StabilityFigures.row` with ``point`` (the
+            worst) and ``violation`` (0: the requirement is met); None without a requirement.
+        """
+        screen = self.screen
+        if screen is None or not candidates:
+            return [None] * len(candidates)
+        from .linear import linear_gain_arrays
+
+        kp, kd = linear_gain_arrays([g for g, _ in candidates], self.spec, screen.n)
+        figs, violation = screen.figures(kp, kd, self.stability)
+        return [{**figs.row(k), "point": screen.names[int(figs.worst_point[k])], "violation": float(violation[k])}
+                for k in range(len(candidates))]
 
     # ------------------------------------------------------------------ encoding
     @property
@@ -542,18 +630,19 @@ class TuningProblem:
                     f"[{lo:g}, {hi:g}]): infeasible within tau_max = {self.tau_max:g} N m")
         return None
 
-    def _violation(self, peak: float, margins: dict[str, float] | None) -> float:
-        v = max(0.0, peak / self.tau_max - 1.0)
+    def _violation(self, peak: float, margins: dict[str, float] | None, stability: dict[str, Any] | None) -> float:
+        v = max(0.0, peak / self.tau_max - 1.0) + (stability["violation"] if stability else 0.0)
         if self.certified and margins is not None:
             # strictly positive margins: certify asks for lhs > rhs
             v += sum(max(0.0, 1e-9 - m) for m in margins.values())
         return float(v)
 
-    def _judge(self, gains: Gains, phi: float, runs: list[SimResult], hold: float) -> Evaluation:
+    def _judge(self, gains: Gains, phi: float, runs: list[SimResult], hold: float,
+               stability: dict[str, Any] | None = None) -> Evaluation:
         margins = self.margins(gains)
         bad = next((r.info.get("diverged") for r in runs if r.info.get("diverged")), None)
         if bad is not None:
-            return Evaluation(gains, phi, {}, math.inf, 1.0, bad, margins, math.inf, hold)
+            return Evaluation(gains, phi, {}, math.inf, 1.0, bad, margins, math.inf, hold, stability)
         cmd = np.concatenate([r.tau_command for r in runs])
         peak = float(np.max(np.abs(cmd)))
         metrics = [r.metrics() for r in runs]
@@ -562,13 +651,16 @@ class TuningProblem:
         summary = ensemble_statistics(metrics)
         summary["peak_torque"] = float(max(m.peak_torque for m in metrics))
         saturated = float(np.mean(np.abs(cmd) > self.tau_max))
-        return Evaluation(gains, phi, summary, peak, saturated, None, margins, self._violation(peak, margins), hold)
+        return Evaluation(gains, phi, summary, peak, saturated, None, margins, self._violation(peak, margins, stability),
+                          hold, stability)
 
     def evaluate(self, candidates: Sequence[tuple[Gains, float]]) -> list[Evaluation]:
         """The search's evaluation of candidates (gains, phi): ensemble, search hold, constraints.
 
-        The candidates are grouped by hold; each group is one batch of (candidate x
-        realisation) runs through :meth:`Simulator.run_many` (``Function.map`` on two threads).
+        The stability screen judges the whole batch first; the candidates that fail it are
+        infeasible and not run. The others are grouped by hold; each group is one batch of
+        (candidate x realisation) runs through :meth:`Simulator.run_many` (``Function.map`` on
+        two threads).
 
         Parameters
         ----------
@@ -584,10 +676,19 @@ class TuningProblem:
         holds = [self.lead_in if self.lead_in is not None else search_hold(g, ControllerSpec(
             self.spec.law, self.spec.switch, phi)) for g, phi in candidates]
         out: list[Evaluation | None] = [None] * len(candidates)
+        stability = self.stability_of(candidates)
+        for i, st in enumerate(stability):
+            if st is not None and st["violation"] > 0:
+                g, phi = candidates[i]
+                margins = self.margins(g)
+                out[i] = Evaluation(g, phi, {}, math.nan, math.nan, None, margins, self._violation(0.0, margins, st),
+                                    math.nan, st)
         realisations = [(o, pl) for pl in self.plants for o in self.search_offsets]
         k = len(realisations)
         for hold in sorted(set(holds)):
-            idx = [i for i, h in enumerate(holds) if h == hold]
+            idx = [i for i, h in enumerate(holds) if h == hold and out[i] is None]
+            if not idx:
+                continue
             ref = Reference.from_trajectory(self.motion).with_lead_in(hold)
             specs = [ControllerSpec(self.spec.law, self.spec.switch, candidates[i][1]) for i in idx]
             runs = self.sim.run_many(
@@ -596,7 +697,7 @@ class TuningProblem:
                 plants=[pl for _ in idx for _, pl in realisations], check=False)
             for j, i in enumerate(idx):
                 motion = [r.after(t0) for r in runs[j * k:(j + 1) * k]]
-                out[i] = self._judge(candidates[i][0], candidates[i][1], motion, hold)
+                out[i] = self._judge(candidates[i][0], candidates[i][1], motion, hold, stability[i])
         self.evaluations += len(candidates)
         return out  # type: ignore[return-value]
 
@@ -621,8 +722,48 @@ class TuningProblem:
         spec = ControllerSpec(self.spec.law, self.spec.switch, phi)
         lead_in, runs = protocol_runs(self.sim, self.motion, gains, [spec], ensemble=self.verify_ensemble,
                                       lead_in=self.lead_in, check=False)
-        ev = self._judge(gains, phi, runs[0], lead_in)
+        ev = self._judge(gains, phi, runs[0], lead_in, self.stability_of([(gains, phi)])[0])
         return dataclasses.replace(ev, runs=tuple(runs[0])) if keep_runs else ev
+
+    def stability_check(self, gains: Gains) -> dict[str, Any] | None:
+        """The stability requirement checked by python-control, independently of the screen.
+
+        :func:`delta_ctrl.linear.analyse_point` (what ``delta-ctrl linear`` runs: python-control's
+        ``stability_margins`` on the joint loops, the closed loop's poles) at every point of the
+        screen: the screen interpolates the margins on its grid, this uses a spline and brentq,
+        so a candidate right at the requirement may pass one and fail the other by ~1e-3.
+
+        Parameters
+        ----------
+        gains : Gains
+
+        Returns
+        -------
+        dict or None
+            ``spectral_radius`` (largest), ``gain_margin`` (two-sided, least), ``phase_margin``
+            (least, deg), ``point`` (of the least phase margin), ``passed``; None without a
+            requirement.
+        """
+        screen, req = self.screen, self.stability
+        if screen is None or req is None:
+            return None
+        from .linear import analyse_point, linear_gains
+
+        lin = linear_gains(gains, self.spec)
+        points = self.screen_points()
+        rho, two, pm, where = 0.0, math.inf, math.inf, ""
+        for plant in self.plants:
+            for pt in points:
+                r = analyse_point(self.model, plant, lin, pt, self.sim.dt, limits=False)
+                rho = max(rho, r.spectral_radius)
+                for m in r.margins:
+                    two = min(two, m.gain_margin, 1.0 / m.gain_margin_lower if m.gain_margin_lower > 0 else math.inf)
+                    if m.phase_margin < pm:
+                        pm, where = m.phase_margin, pt.name
+        v = float(req.violation(rho, two, pm))
+        return {"spectral_radius": rho, "gain_margin": two if math.isfinite(two) else None,
+                "phase_margin": pm if math.isfinite(pm) else None, "point": where, "passed": v == 0.0,
+                "method": "python-control stability_margins (delta-ctrl linear)"}
 
 
 @dataclass
@@ -642,6 +783,8 @@ class TuningResult:
     rows: dict[str, Evaluation] = field(default_factory=dict)
     """Labelled verified rows of the table (e.g. paper, synthesised, tuned)."""
     notes: list[str] = field(default_factory=list)
+    stability_check: dict[str, Any] | None = None
+    """:meth:`TuningProblem.stability_check` of the best (python-control, independent of the screen)."""
 
     def convergence(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """(evaluations, best feasible search objective so far [m]; NaN before the first feasible).
@@ -663,7 +806,7 @@ class TuningResult:
         dict
             ``rmse`` [m], ``margin15`` [-] and ``feasible`` arrays.
         """
-        ok = [e for e in self.history if e.diverged is None and e.margins is not None]
+        ok = [e for e in self.history if e.diverged is None and e.simulated and e.margins is not None]
         return {"rmse": np.array([e.summary["rmse"] for e in ok]),
                 "margin15": np.array([e.margins["15"] for e in ok]),  # type: ignore[index]
                 "feasible": np.array([e.feasible for e in ok])}
@@ -690,6 +833,8 @@ class TuningResult:
             "convergence": {"evaluations": it[::max(1, len(it) // 200)].tolist(),
                             "best_rmse": best[::max(1, len(it) // 200)].tolist()},
             "notes": list(self.notes),
+            "stability_requirement": p.stability.as_dict() if p.stability is not None else None,
+            "stability_check": self.stability_check,
         }
 
     def table(self, title: str | None = None) -> Table:
@@ -709,24 +854,29 @@ class TuningResult:
         cols = (Column("gains"), Column("RMSE", "mm", ".3f"), Column("95 % CI +-", "mm", ".3f"),
                 Column("max error", "mm", ".3f"), Column("peak commanded", "N m", ".3f"),
                 Column("RMS torque", "N m", ".3f"), Column("chattering", "N m/step", ".4f"),
-                Column("saturated", "%", ".2f"), Column("verdict"), Column("margin (15)", "%", "+.1f"),
+                Column("saturated", "%", ".2f"), Column("GM", "", ".3g"), Column("PM", "deg", ".3g"),
+                Column("verdict"), Column("margin (15)", "%", "+.1f"),
                 Column("margin (16)", "%", "+.1f"), Column("margin (17)", "%", "+.1f"))
         tau_max = self.problem.tau_max
         rows = []
         for label, e in self.rows.items():
             if e.diverged:
-                rows.append((label, Cell("diverged", "fail"), *([""] * 10)))
+                rows.append((label, Cell("diverged", "fail"), *([""] * 12)))
                 continue
             s = e.summary
             m = e.margins or {}
             verdict = _verdict(e, tau_max)
             rows.append((label, 1e3 * s["rmse"], 1e3 * s["rmse_ci95"], 1e3 * s["max_error"], e.peak_command,
-                         s["rms_torque_all"], s["chattering"], 100 * e.saturated_fraction,
+                         s["rms_torque_all"], s["chattering"], 100 * e.saturated_fraction, *_stability_cells(e),
                          Cell(verdict, "ok" if verdict == "certified" else "fail"),
                          *(100 * m[k] if k in m else "" for k in ("15", "16", "17"))))
         notes = (f"peak commanded: the controller's torque before the actuators' limit tau_max = {tau_max:g} N m; "
                  "saturated: share of samples and joints above it",
                  "margins: relative, (lhs - rhs) / rhs of (15)-(17) at the gains' lambda")
+        if self.problem.stability is not None:
+            notes += (f"GM, PM: the least gain margin (either way) and phase margin of the sampled loop over the "
+                      f"{len(self.problem.screen.names)} points delta-ctrl linear analyses; required: "
+                      f"{self.problem.stability.describe()}",)
         return Table(cols, tuple(rows), title=title or "Tuned gains beside the paper's and the synthesised ones",
                      notes=notes)
 
@@ -761,6 +911,22 @@ class TuningResult:
         from .plotting import plot_tuning_front
 
         return plot_tuning_front(self, **kwargs)
+
+
+def _stability_cells(e: Evaluation) -> tuple[Any, Any]:
+    """The GM and PM cells of a table row: numbers, marked when short of the requirement."""
+    from .tables import Cell
+
+    st = e.stability
+    if st is None:
+        return "", ""
+    if st["spectral_radius"] >= 1.0:
+        return Cell(f"unstable (rho {st['spectral_radius']:.4f})", "fail"), ""
+    gm = math.inf if st["gain_margin"] is None else st["gain_margin"]
+    pm = math.inf if st["phase_margin"] is None else st["phase_margin"]
+    if st["violation"] == 0.0:
+        return gm, pm
+    return Cell(f"{gm:.3g}", "fail", numeric=True), Cell(f"{pm:.3g}", "fail", numeric=True)
 
 
 def _verdict(e: Evaluation, tau_max: float) -> str:
@@ -887,17 +1053,23 @@ def tune(
             distinct.append(e)
         if len(distinct) >= max(1, verify_top):
             break
-    verified = [problem.verify(e.gains, e.boundary_layer) for e in distinct]
-    verified = [v for v in verified if v.feasible]
+    verified = sorted((v for v in (problem.verify(e.gains, e.boundary_layer) for e in distinct) if v.feasible),
+                      key=lambda v: v.objective)
+    for v in verified:  # the best that python-control's margins confirm (the screen interpolates)
+        result.stability_check = problem.stability_check(v.gains)
+        if result.stability_check is None or result.stability_check["passed"]:
+            result.best = v
+            break
     result.seconds = time.perf_counter() - t0
-    if verified:
-        result.best = min(verified, key=lambda v: v.objective)
+    if result.best is not None:
         result.status = "interrupted" if interrupted else "ok"
         result.message = (f"interrupted after {len(history)} evaluations: the best so far" if interrupted else
                           f"{len(history)} evaluations in {result.seconds:.1f} s")
     else:
         result.status = "infeasible"
-        why = _infeasible_reason(problem, history)
+        why = (_infeasible_reason(problem, history) if not verified else
+               f"the {len(verified)} best met the requirement on the screen's grid but not by python-control's "
+               f"margins ({result.stability_check})")
         result.message = f"no feasible candidate in {len(history)} evaluations: {why}"
     return result
 
@@ -905,8 +1077,12 @@ def tune(
 def _infeasible_reason(problem: TuningProblem, history: list[Evaluation]) -> str:
     """Which constraint kept every candidate out, in words."""
     diverged = sum(e.diverged is not None for e in history)
-    over = sum(e.diverged is None and e.peak_command > problem.tau_max for e in history)
-    return (f"{diverged} diverged, {over} commanded more than tau_max = {problem.tau_max:g} N m"
+    unstable = sum(not e.stable for e in history)
+    over = sum(e.diverged is None and e.simulated and e.peak_command > problem.tau_max for e in history)
+    return (f"{diverged} diverged, "
+            + (f"{unstable} failed the stability requirement ({problem.stability.describe()}), "
+               if problem.stability is not None else "")
+            + f"{over} commanded more than tau_max = {problem.tau_max:g} N m"
             + (", the rest failed (15)-(17)" if problem.certified else ""))
 
 
@@ -945,6 +1121,7 @@ def case_problem(
     realisations: int = 0, fixed: Mapping[str, float] | None = None,
     bounds: Mapping[str, tuple[float, float]] | None = None, search_ensemble: int = DEFAULT_SEARCH_ENSEMBLE,
     verify_ensemble: int = 16, seed: int = 0, samples: int | None = None, with_margins: bool = True,
+    stability: StabilityRequirement | None = StabilityRequirement(),
 ) -> TuningProblem:
     """The tuning problem of the paper's case 1 or 2 (the certificate's bounds as ``certify`` computes them).
 
@@ -969,6 +1146,8 @@ def case_problem(
         is the one the tuner computed).
     with_margins : bool
         Compute the bounds (for the margins of every candidate) even when not ``certified``.
+    stability : StabilityRequirement or None
+        The sampled loop's requirement (:class:`TuningProblem`); None: none.
 
     Returns
     -------
@@ -994,7 +1173,7 @@ def case_problem(
     plants = plant_realisations(plant, mismatch or Mismatch.default(), realisations, seed) if realisations else None
     return TuningProblem(model, plant, traj, spec, fixed=fixed, bounds=bounds, certificate=cert,
                          certified=certified, search_ensemble=search_ensemble, plants=plants, seed=seed,
-                         verify_ensemble=verify_ensemble)
+                         verify_ensemble=verify_ensemble, stability=stability)
 
 
 def gains_toml(gains: Gains, *, header: Sequence[str] = ()) -> str:

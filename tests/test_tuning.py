@@ -91,8 +91,9 @@ def test_finds_the_known_optimum_of_a_linear_pd(vm_model: DeltaModel) -> None:
     start = min(grid, key=lambda u: f(np.array(u)))
     opt = minimize(f, start, method="Nelder-Mead", options={"xatol": 1e-4, "fatol": 1e-13})
     kp_best, kd_best = 10 ** opt.x
+    # without the sampled-loop stability constraint: the optimum Nelder-Mead finds is the unconstrained one
     problem = TuningProblem(vm_model, DELAYED, ref, ControllerSpec("npd"), fixed=LINEAR_PD,
-                            bounds={"kp0": (1.0, 1e5), "kd0": (0.01, 10.0)}, lead_in=0.0)
+                            bounds={"kp0": (1.0, 1e5), "kd0": (0.01, 10.0)}, lead_in=0.0, stability=None)
     assert problem.names == ("kp0", "kd0")
     res = tune(problem, 320, seed=1, show_progress=False)
     best = res.best
@@ -109,7 +110,8 @@ def test_finds_the_known_optimum_of_a_linear_pd(vm_model: DeltaModel) -> None:
 
 def test_same_seed_same_result_and_divergence_is_infeasible(vm_model: DeltaModel) -> None:
     ref, _ = _bump(vm_model, duration=0.1)
-    kw = dict(fixed=LINEAR_PD, bounds={"kp0": (1.0, 1e5), "kd0": (0.01, 50.0)}, lead_in=0.0)
+    # no stability screen: the diverging candidate must be run (the screen would reject it unrun)
+    kw = dict(fixed=LINEAR_PD, bounds={"kp0": (1.0, 1e5), "kd0": (0.01, 50.0)}, lead_in=0.0, stability=None)
     a = tune(TuningProblem(vm_model, DELAYED, ref, ControllerSpec("npd"), **kw), 48, seed=3, show_progress=False)
     b = tune(TuningProblem(vm_model, DELAYED, ref, ControllerSpec("npd"), **kw), 48, seed=3, show_progress=False)
     assert a.best.gains == b.best.gains
@@ -123,7 +125,7 @@ def test_same_seed_same_result_and_divergence_is_infeasible(vm_model: DeltaModel
 
 def test_ctrl_c_returns_the_best_so_far(vm_model: DeltaModel, monkeypatch: pytest.MonkeyPatch) -> None:
     ref, _ = _bump(vm_model, duration=0.1)
-    problem = TuningProblem(vm_model, DELAYED, ref, ControllerSpec("npd"), fixed=LINEAR_PD, lead_in=0.0)
+    problem = TuningProblem(vm_model, DELAYED, ref, ControllerSpec("npd"), fixed=LINEAR_PD, lead_in=0.0, stability=None)
     calls = {"n": 0}
     real = problem.evaluate
 

@@ -38,6 +38,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         The subparsers of the ``delta-ctrl`` parser.
     """
     from ..controllers import CONTROL_LAWS, DEFAULT_BOUNDARY_LAYER, SWITCHES  # light: no CasADi graph built
+    from ..linear import DEFAULT_GAIN_MARGIN, DEFAULT_PHASE_MARGIN, DEFAULT_SPECTRAL_RADIUS
 
     p = add_command(sub, "tune")
     p.add_argument("--case", type=int, choices=(1, 2), required=True, help="the paper's case")
@@ -54,6 +55,15 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"candidate evaluations (default {DEFAULT_BUDGET})")
     p.add_argument("--certified", action="store_true",
                    help="only gains that meet (15)-(17) at their lambda (NPD-SMC)")
+    p.add_argument("--gain-margin", type=float, default=DEFAULT_GAIN_MARGIN, metavar="G",
+                   help="least gain margin of the sampled loop, either way, at every point delta-ctrl linear "
+                        f"analyses (default {DEFAULT_GAIN_MARGIN:g}, i.e. 6 dB)")
+    p.add_argument("--phase-margin", type=float, default=DEFAULT_PHASE_MARGIN, metavar="DEG",
+                   help=f"least phase margin of the sampled loop [deg] (default {DEFAULT_PHASE_MARGIN:g})")
+    p.add_argument("--spectral-radius", type=float, default=DEFAULT_SPECTRAL_RADIUS, metavar="R",
+                   help=f"largest closed-loop spectral radius (default {DEFAULT_SPECTRAL_RADIUS:g})")
+    p.add_argument("--no-stability", action="store_true",
+                   help="drop the sampled-loop stability constraint (gains may then be at the edge of stability)")
     p.add_argument("--seed", type=int, default=0, help="seed of the optimizer and the search ensemble")
     p.add_argument("--gains", type=Path, default=None, metavar="FILE",
                    help="fixed gains ([gains], any subset) and search bounds ([bounds] name = [min, max])")
@@ -135,6 +145,7 @@ def run(args: argparse.Namespace) -> int:
     from ..mismatch import load_mismatch
     from ..model import DeltaModel
     from ..plant import load_plant
+    from ..linear import StabilityRequirement
     from ..tuning import DEFAULT_SEARCH_ENSEMBLE, case_problem, gains_toml, table_rows, tune
 
     if args.budget <= 0:
@@ -143,6 +154,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--realisations must be >= 0, got {args.realisations}")
     if args.out is not None and not (args.out.parent if str(args.out.parent) else Path(".")).is_dir():
         raise ConfigError(f"--out {args.out}: directory {args.out.parent} does not exist")
+    stability = None if args.no_stability else StabilityRequirement(args.gain_margin, args.phase_margin,
+                                                                     args.spectral_radius)
     fixed, bounds = read_tuning_file(args.gains) if args.gains is not None else ({}, {})
     if args.phi is not None:
         fixed["phi"] = args.phi
@@ -156,7 +169,7 @@ def run(args: argparse.Namespace) -> int:
     problem = case_problem(
         args.case, spec, plant=plant, model=model, time_law=args.law, certified=args.certified,
         mismatch=mismatch, realisations=args.realisations, fixed=fixed, bounds=bounds,
-        search_ensemble=args.ensemble or DEFAULT_SEARCH_ENSEMBLE, seed=args.seed)
+        search_ensemble=args.ensemble or DEFAULT_SEARCH_ENSEMBLE, seed=args.seed, stability=stability)
     from ..gains import Gains
 
     result = tune(problem, args.budget, show_progress=args.progress, start=[Gains.paper()])
@@ -191,7 +204,7 @@ def _header(args: argparse.Namespace, result: Any) -> list[str]:
     b = result.best
     lines = [f"Gains tuned by delta-ctrl tune --case {args.case} --controller {args.controller} --switch {args.switch} "
              f"--plant {args.plant} --law {args.law} --budget {args.budget} --seed {args.seed}"
-             + (" --certified" if args.certified else ""),
+             + (" --certified" if args.certified else "") + _stability_flags(args),
              f"{result.message}; verified with compare's protocol ({b.summary['realisations']} encoder offsets, "
              f"hold {b.hold:g} s): mean RMSE {1e3 * b.summary['rmse']:.4f} mm, peak commanded torque "
              f"{b.peak_command:.3f} N m",
@@ -199,6 +212,16 @@ def _header(args: argparse.Namespace, result: Any) -> list[str]:
     if args.controller != "npd" and args.switch != "sign":
         lines.append(f"boundary layer phi = {b.boundary_layer!r} rad/s (pass --phi to compare)")
     return lines
+
+
+def _stability_flags(args: argparse.Namespace) -> str:
+    from ..linear import DEFAULT_GAIN_MARGIN, DEFAULT_PHASE_MARGIN, DEFAULT_SPECTRAL_RADIUS
+
+    if args.no_stability:
+        return " --no-stability"
+    return "".join(f" --{flag} {value:g}" for flag, value, default in (
+        ("gain-margin", args.gain_margin, DEFAULT_GAIN_MARGIN), ("phase-margin", args.phase_margin, DEFAULT_PHASE_MARGIN),
+        ("spectral-radius", args.spectral_radius, DEFAULT_SPECTRAL_RADIUS)) if value != default)
 
 
 def _figures(result: Any, folder: Path) -> None:
@@ -221,6 +244,8 @@ def _text(args: argparse.Namespace, result: Any, label: str, written: Path | Non
     out = [f"tune: case {args.case}, {LAW_TITLES[args.controller]} ({args.switch}), plant '{p.plant.name}', "
            f"{len(p.names)} variables, budget {args.budget}, seed {args.seed}"
            + (", certified (15)-(17)" if p.certified else ""),
+           "stability: " + (f"{p.stability.describe()}, at the {len(p.screen.names)} points delta-ctrl linear analyses "
+                            "(screened before simulating)" if p.stability is not None else "not constrained (--no-stability)"),
            f"search: {len(p.search_offsets) * len(p.plants)} runs per candidate, hold 4/lambda rounded up to "
            f"0.25 s x 2^k (module delta_ctrl.tuning); table: compare's protocol, {p.verify_ensemble} encoder offsets",
            f"status: {result.status}: {result.message}", ""]
@@ -231,6 +256,12 @@ def _text(args: argparse.Namespace, result: Any, label: str, written: Path | Non
         out.extend(f"  {k:<7} = {v:.6g}" for k, v in result.best.gains.as_dict().items())
         if args.controller != "npd" and args.switch != "sign":
             out.append(f"  phi     = {result.best.boundary_layer:.6g}")
+        chk = result.stability_check
+        if chk is not None:
+            gm, pm = ("inf" if chk[k] is None else f"{chk[k]:.4g}" for k in ("gain_margin", "phase_margin"))
+            out.append(f"sampled loop (python-control, as delta-ctrl linear): spectral radius "
+                       f"{chk['spectral_radius']:.6g}, gain margin {gm}, phase margin {pm} deg"
+                       + (f" (least at {chk['point']})" if chk["point"] else ""))
         out.append(f"written to {written}" if written else "(not written: give --out FILE)")
         out.append(f"reproduce: {_verify_command(args, result)}")
     else:

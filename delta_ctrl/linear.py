@@ -922,6 +922,11 @@ def grid_margins(resp: ArrayLike, nyquist: ArrayLike | None = None) -> tuple[NDA
     return up, low, np.min(pm, axis=-1)
 
 
+#: (upper gain margin, lower gain margin, phase margin [deg]) the screen gives an unstable loop:
+#: no margin at all.
+UNSTABLE_MARGINS = (1.0, 1.0, -180.0)
+
+
 class LoopScreen:
     """The sampled loop at fixed operating points for many (K_p, K_d) at once: the tuner's stability check.
 
@@ -1032,7 +1037,8 @@ class LoopScreen:
         -------
         (StabilityFigures, ndarray of shape (C,))
             ``worst_point`` is the point of the largest violation (of the least phase margin
-            when every point meets the requirement).
+            when every point meets the requirement). Where a loop is unstable (spectral
+            radius >= 1) its margins are not computed and read :data:`UNSTABLE_MARGINS`.
         """
         req = requirement or StabilityRequirement()
         kp, kd = np.atleast_2d(np.asarray(kp, dtype=float)), np.atleast_2d(np.asarray(kd, dtype=float))
@@ -1042,10 +1048,14 @@ class LoopScreen:
             for k in range(P):
                 A = self.A0[k] + np.einsum("cj,jab->cab", kp, self.Ap[k]) + np.einsum("cj,jab->cab", kd, self.Ad[k])
                 rho[:, k] = np.max(np.abs(np.linalg.eigvals(A)), axis=-1)
-                Lw = kp[:, None, :, None] * self.Lp[k] + kd[:, None, :, None] * self.Ld[k]  # (C, W + 1, n, n)
-                Li = np.moveaxis(loops_at_a_time(Lw), -1, 1)  # (C, n, W + 1)
-                u, lo, ph = grid_margins(Li[..., :-1], Li[..., -1])
-                up[:, k], low[:, k], pm[:, k] = u.min(axis=1), lo.max(axis=1), ph.min(axis=1)
+                # margins of the loops stable here only (an unstable loop fails whatever its margins)
+                ok = np.flatnonzero(rho[:, k] < 1.0)
+                up[:, k], low[:, k], pm[:, k] = UNSTABLE_MARGINS
+                if ok.size:
+                    Lw = kp[ok, None, :, None] * self.Lp[k] + kd[ok, None, :, None] * self.Ld[k]  # (c, W + 1, n, n)
+                    Li = np.moveaxis(loops_at_a_time(Lw), -1, 1)  # (c, n, W + 1)
+                    u, lo, ph = grid_margins(Li[..., :-1], Li[..., -1])
+                    up[ok, k], low[ok, k], pm[ok, k] = u.min(axis=1), lo.max(axis=1), ph.min(axis=1)
         with np.errstate(divide="ignore"):
             two = np.minimum(up, np.where(low > 0, 1.0 / low, np.inf))
         v = req.violation(rho, two, pm)  # (C, P)

@@ -209,9 +209,18 @@ def _header(args: argparse.Namespace, result: Any) -> list[str]:
              f"hold {b.hold:g} s): mean RMSE {1e3 * b.summary['rmse']:.4f} mm, peak commanded torque "
              f"{b.peak_command:.3f} N m",
              f"reproduce: {_verify_command(args, result)}"]
+    chk, req = result.stability_check, result.problem.stability
+    if chk is not None and req is not None:
+        lines.append(f"sampled loop at the {len(result.problem.screen.names)} points of delta-ctrl linear: "
+                     f"required {req.describe()}; python-control: spectral radius {chk['spectral_radius']:.6g}, "
+                     f"gain margin {_num(chk['gain_margin'])}, phase margin {_num(chk['phase_margin'])} deg")
     if args.controller != "npd" and args.switch != "sign":
         lines.append(f"boundary layer phi = {b.boundary_layer!r} rad/s (pass --phi to compare)")
     return lines
+
+
+def _num(v: float | None) -> str:
+    return "inf" if v is None else f"{v:.4g}"
 
 
 def _stability_flags(args: argparse.Namespace) -> str:
@@ -258,7 +267,7 @@ def _text(args: argparse.Namespace, result: Any, label: str, written: Path | Non
             out.append(f"  phi     = {result.best.boundary_layer:.6g}")
         chk = result.stability_check
         if chk is not None:
-            gm, pm = ("inf" if chk[k] is None else f"{chk[k]:.4g}" for k in ("gain_margin", "phase_margin"))
+            gm, pm = _num(chk["gain_margin"]), _num(chk["phase_margin"])
             out.append(f"sampled loop (python-control, as delta-ctrl linear): spectral radius "
                        f"{chk['spectral_radius']:.6g}, gain margin {gm}, phase margin {pm} deg"
                        + (f" (least at {chk['point']})" if chk["point"] else ""))

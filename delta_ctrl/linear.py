@@ -740,8 +740,11 @@ class StabilityRequirement:
 
     Per point and joint loop (broken at that joint's torque, the others closed): every phase
     crossover's gain margin at least ``gain_margin`` or at most ``1 / gain_margin`` (the loop
-    tolerates its gain scaled by any factor in [1/g, g]); every gain crossover's phase margin
-    at least ``phase_margin`` [deg]; and the closed loop's spectral radius at most
+    tolerates its gain scaled by any factor in [1/g, g]); every gain crossover at least
+    ``phase_margin`` [deg] from -180 deg either way, |PM| with PM in (-180, 180] as
+    python-control reports it (the loop tolerates a phase lag or lead of that much; a
+    crossover near 0 deg, e.g. at low frequency where the gravity stiffness meets K_p, reads
+    PM = -172 deg and is far from -1); and the closed loop's spectral radius at most
     ``spectral_radius``.
     """
 
@@ -768,7 +771,7 @@ class StabilityRequirement:
         ----------
         spectral_radius, gain_margin, phase_margin : array_like
             Worst values (:attr:`StabilityFigures`): rho, the two-sided gain margin g >= 1,
-            the least phase margin [deg].
+            the least two-sided phase margin phi = min |PM| >= 0 [deg].
 
         Returns
         -------
@@ -787,8 +790,8 @@ class StabilityRequirement:
         -------
         str
         """
-        return (f"gain margin >= {self.gain_margin:g} ({20 * math.log10(self.gain_margin):.3g} dB) either way, "
-                f"phase margin >= {self.phase_margin:g} deg, spectral radius <= {self.spectral_radius:g}")
+        return (f"gain margin >= {self.gain_margin:g} ({20 * math.log10(self.gain_margin):.3g} dB) and phase margin "
+                f">= {self.phase_margin:g} deg either way, spectral radius <= {self.spectral_radius:g}")
 
     def as_dict(self) -> dict[str, float]:
         """Plain dict for JSON.
@@ -814,7 +817,7 @@ class StabilityFigures:
     gain_margin_lower: NDArray[np.float64]
     """Largest gain margin below 1 (0: none)."""
     phase_margin: NDArray[np.float64]
-    """Least phase margin over every gain crossover [deg] (inf: no crossover)."""
+    """Least two-sided phase margin, min |PM| over every gain crossover [deg] (inf: no crossover)."""
     worst_point: NDArray[np.int64]
     """Index of the point with the least two-sided gain margin or phase margin ratio (see :meth:`LoopScreen.figures`)."""
 
@@ -897,7 +900,7 @@ def grid_margins(resp: ArrayLike, nyquist: ArrayLike | None = None) -> tuple[NDA
     -------
     (ndarray, ndarray, ndarray), each shape (...)
         The least gain margin above 1 (inf: none), the largest below 1 (0: none), and the least
-        phase margin over the gain crossovers [deg] (inf: none).
+        |PM| over the gain crossovers [deg] (PM in [-180, 180) as python-control's; inf: none).
     """
     L = np.asarray(resp, dtype=complex)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -906,7 +909,7 @@ def grid_margins(resp: ArrayLike, nyquist: ArrayLike | None = None) -> tuple[NDA
         gc = np.sign(f0) != np.sign(f1)
         t = np.where(gc, f0 / np.where(gc, f0 - f1, 1.0), 0.0)
         phase = np.angle(L[..., :-1]) + t * np.angle(L[..., 1:] / L[..., :-1])
-        pm = np.where(gc, np.remainder(np.degrees(phase), 360.0) - 180.0, np.inf)
+        pm = np.where(gc, np.abs(np.remainder(np.degrees(phase), 360.0) - 180.0), np.inf)
         g = np.angle(-L)
         g0, g1 = g[..., :-1], g[..., 1:]
         pc = (np.sign(g0) != np.sign(g1)) & (L[..., :-1].real <= 0) & (np.abs(g0 - g1) < math.pi)
@@ -924,7 +927,7 @@ def grid_margins(resp: ArrayLike, nyquist: ArrayLike | None = None) -> tuple[NDA
 
 #: (upper gain margin, lower gain margin, phase margin [deg]) the screen gives an unstable loop:
 #: no margin at all.
-UNSTABLE_MARGINS = (1.0, 1.0, -180.0)
+UNSTABLE_MARGINS = (1.0, 1.0, 0.0)
 
 
 class LoopScreen:

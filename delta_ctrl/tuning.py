@@ -741,7 +741,7 @@ class TuningProblem:
         -------
         dict or None
             ``spectral_radius`` (largest), ``gain_margin`` (two-sided, least), ``phase_margin``
-            (least, deg), ``point`` (of the least phase margin), ``passed``; None without a
+            (least |PM|, deg), ``point`` (of the least phase margin), ``passed``; None without a
             requirement.
         """
         screen, req = self.screen, self.stability
@@ -758,8 +758,8 @@ class TuningProblem:
                 rho = max(rho, r.spectral_radius)
                 for m in r.margins:
                     two = min(two, m.gain_margin, 1.0 / m.gain_margin_lower if m.gain_margin_lower > 0 else math.inf)
-                    if m.phase_margin < pm:
-                        pm, where = m.phase_margin, pt.name
+                    if abs(m.phase_margin) < pm:  # python-control's PM of the crossover nearest -180 deg
+                        pm, where = abs(m.phase_margin), pt.name
         v = float(req.violation(rho, two, pm))
         return {"spectral_radius": rho, "gain_margin": two if math.isfinite(two) else None,
                 "phase_margin": pm if math.isfinite(pm) else None, "point": where, "passed": v == 0.0,

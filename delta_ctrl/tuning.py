@@ -1200,11 +1200,22 @@ def gains_toml(gains: Gains, *, header: Sequence[str] = ()) -> str:
 
 
 #: The shipped tuned gains: case -> label -> file in ``delta_ctrl/configs`` (written by
-#: ``delta-ctrl tune --case C --budget 2000 --seed 0 [--certified] --out ...``, NPD-SMC, sign,
-#: lab plant). Case 2 has no certified file: no certified gains exist within tau_max.
+#: ``delta-ctrl tune --case C --budget 2000 --seed 0 --out ...``, NPD-SMC, sign, lab plant,
+#: the default stability requirement). No certified file: in case 2 no certified gains exist
+#: within tau_max; in case 1 ``--certified`` found no candidate meeting (15)-(17), tau_max and
+#: the stability requirement together (H must exceed 3.15 N m for (15), which leaves the PD
+#: part less than 0.35 N m of the 3.5 N m, too little for a loop damped to 30 deg of phase
+#: margin: the stable certified candidates command 3.6-4.3 N m).
 SHIPPED_TUNED: dict[int, dict[str, str]] = {
-    1: {"tuned": "tuned_case1.toml", "tuned-certified": "tuned_case1_certified.toml"},
+    1: {"tuned": "tuned_case1.toml"},
     2: {"tuned": "tuned_case2.toml"},
+}
+#: Why a case has no shipped certified gains (the report says it).
+NO_CERTIFIED: dict[int, str] = {
+    1: ("delta-ctrl tune --case 1 --certified (budget 2000, seed 0) found no candidate that meets (15)-(17), the "
+        "torque limit and the sampled loop's stability requirement together: (15) needs H > 3.15 N m (at lambda = 0.5 1/s, its least), which leaves "
+        "the PD part under 0.35 N m, too little for a loop with 30 deg of phase margin (the stable certified "
+        "candidates command 3.6-4.3 N m); exit 1, no gains file"),
 }
 #: Budget of the small tune the report runs for its figures (the shipped gains are re-verified).
 REPORT_BUDGET = 32
@@ -1254,7 +1265,7 @@ def report_section(study: Any) -> list[Any]:
         if "tuned-certified" not in shipped:
             certified = TuningProblem(study.model, study.plant, traj, ControllerSpec("npd-smc", "sign"),
                                       certificate=problem.certificate, certified=True)
-            why = certified.certified_infeasible() or "no certified candidate was found"
+            why = certified.certified_infeasible() or NO_CERTIFIED.get(c, "no certified candidate was found")
             out.append(Paragraph(f"No certified tuning for case {c}: {why}.", "fail"))
         runs = [small.rows[k].runs[0] for k in ("paper", "tuned") if k in small.rows and small.rows[k].runs]
 

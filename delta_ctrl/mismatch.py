@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .config import check_number_fields, check_range, check_ranges, load_dataclass
+from .config import Record, check_number_fields, check_range, check_ranges, load_dataclass
 from .errors import ConfigError
 from .params import MASS_FIELDS, DeltaParams
 from .tables import Cell, Column, Table
@@ -76,7 +76,7 @@ _MEANING: dict[str, tuple[str, str]] = {
 
 
 @dataclass(frozen=True)
-class Mismatch:
+class Mismatch(Record):
     """What may differ between the real robot and the nominal model (SI units, joint side).
 
     All values within :data:`RANGES` (finite, >= 0, relative errors < 1);
@@ -125,6 +125,7 @@ class Mismatch:
         Returns
         -------
         Mismatch
+            The mismatch of ``configs/mismatch_default.toml``.
         """
         return load_mismatch(MISMATCH_DEFAULT_FILE)
 
@@ -135,32 +136,10 @@ class Mismatch:
         Returns
         -------
         Mismatch
+            Every error, friction and disturbance 0; acceleration through the torque limit.
         """
         zero = {f.name: 0.0 for f in dataclasses.fields(cls) if f.name != "acceleration_bound"}
         return cls(**zero)
-
-    def replace(self, **changes: Any) -> "Mismatch":
-        """A copy with some fields changed (validated again).
-
-        Parameters
-        ----------
-        **changes : Any
-            Fields and their new values.
-
-        Returns
-        -------
-        Mismatch
-        """
-        return dataclasses.replace(self, **changes)
-
-    def as_dict(self) -> dict[str, Any]:
-        """The fields as a plain dict.
-
-        Returns
-        -------
-        dict[str, Any]
-        """
-        return dataclasses.asdict(self)
 
     def table(self) -> Table:
         """The mismatch as rows: field, value, what it bounds (for the report and notebooks).
@@ -168,6 +147,7 @@ class Mismatch:
         Returns
         -------
         Table
+            One row per field: name, value, unit and what it bounds.
         """
         rows = []
         for name, value in self.as_dict().items():
@@ -191,10 +171,12 @@ class Mismatch:
         Parameters
         ----------
         params : DeltaParams
+            The nominal robot.
 
         Returns
         -------
         tuple[ndarray, ndarray]
+            Lower and upper true masses [kg] (each (6,): the mass fields, then the payload).
         """
         nominal = np.array([getattr(params, n) for n in MASS_FIELDS])
         err = np.array([getattr(self, f"{n}_error") for n in MASS_FIELDS])
@@ -255,10 +237,12 @@ def load_mismatch(path: str | Path) -> Mismatch:
     Parameters
     ----------
     path : str | Path
+        The mismatch file (see ``delta_ctrl/configs/mismatch_default.toml``).
 
     Returns
     -------
     Mismatch
+        The validated mismatch model.
 
     Raises
     ------

@@ -88,9 +88,10 @@ def style() -> Iterator[None]:
     backend, which switches interactive mode on; restoring all rcParams would switch it
     off again, and no later figure of the notebook would be displayed.
 
-    Returns
-    -------
-    Iterator[None]
+    Yields
+    ------
+    None
+        Inside the block, figures are drawn with :data:`STYLE`.
     """
     saved = {k: matplotlib.rcParams[k] for k in STYLE}
     matplotlib.rcParams.update(STYLE)
@@ -107,14 +108,20 @@ def new_figure(rows: int, cols: int = 1, *, width: float = 7.0, row_height: floa
     Parameters
     ----------
     rows : int
+        Rows of axes.
     cols : int, optional
+        Columns of axes.
     width : float, optional
+        Figure width [in] (the report's text width by default).
     row_height : float, optional
+        Height of each row [in].
     sharex : bool, optional
+        Axes share the x axis (a time axis, typically).
 
     Returns
     -------
     tuple[Any, Any]
+        The matplotlib figure and its array of axes, shape (rows, cols).
     """
     with style():
         fig, axes = plt.subplots(rows, cols, figsize=(width, row_height * rows), sharex=sharex,
@@ -128,9 +135,13 @@ def limit_line(ax: Any, value: float, *, symmetric: bool = False, label: str | N
     Parameters
     ----------
     ax : Any
+        The matplotlib axes.
     value : float
+        The limit, in the axes' unit.
     symmetric : bool, optional
+        Also draw the line at -value.
     label : str, optional
+        Legend label of the line (None: not in the legend).
     """
     if not value < float("inf"):
         return
@@ -147,11 +158,14 @@ def save_figure(fig: Any, path: str | Path) -> Path:
     Parameters
     ----------
     fig : Any
+        The matplotlib figure.
     path : str | Path
+        The file; its extension (.png, .svg, .pdf) chooses the format.
 
     Returns
     -------
     Path
+        path as a :class:`~pathlib.Path`.
     """
     target = Path(path)
     fmt = target.suffix.lstrip(".") or "png"
@@ -168,6 +182,7 @@ def figure_svg(fig: Any, *, close: bool = True) -> str:
     Parameters
     ----------
     fig : matplotlib.figure.Figure
+        The figure to render.
     close : bool
         Close the figure afterwards (default), freeing its memory.
 
@@ -288,6 +303,7 @@ def plot_trajectories(trajectories: Sequence[Any], *, title: str | None = None) 
     Returns
     -------
     matplotlib.figure.Figure
+        The figure (nothing is shown or saved).
     """
     import numpy as np  # noqa: PLC0415
     from matplotlib.lines import Line2D  # noqa: PLC0415
@@ -335,26 +351,38 @@ def _label(res: Any) -> str:
     return f"{res.controller.title} ({res.controller.switch})" if res.controller.law != "npd" else res.controller.title
 
 
+def _series_style(results: Sequence[Any], labels: Sequence[str] | None) -> list[tuple[str, str]]:
+    """(colour, label) of each run: the controller's colour and name, or, when ``labels`` are
+    given (runs of one controller with different gains), one colour per label."""
+    if labels is None:
+        return [(CONTROLLER_COLORS.get(r.controller.law, "k"), _label(r)) for r in results]
+    if len(labels) != len(results):
+        raise ValueError(f"{len(labels)} labels for {len(results)} runs")
+    return [(f"C{k}", label) for k, label in enumerate(labels)]
+
+
 def _plot_series(results: Sequence[Any], axes: Any, values: Any, ylabel: str,
-                 limit: tuple[float, str] | None = None, legend: bool = True) -> None:
+                 limit: tuple[float, str] | None = None, legend: bool = True,
+                 labels: Sequence[str] | None = None) -> None:
     from matplotlib.lines import Line2D  # noqa: PLC0415
 
+    styles = _series_style(results, labels)
     with style():
         data = [values(res) for res in results]
-        for res, d in zip(results, data):
+        for (color, _), res, d in zip(styles, results, data):
             for i, ax in enumerate(axes):
-                ax.plot(res.t, d[:, i], color=CONTROLLER_COLORS.get(res.controller.law, "k"), lw=0.8)
+                ax.plot(res.t, d[:, i], color=color, lw=0.8)
         for i, ax in enumerate(axes):
             ax.set_ylabel(ylabel.format(i=i + 1, axis="xyz"[i]))
             fit_ylim(ax, [d[:, i] for d in data], [limit] if limit else (), symmetric=True)
         axes[-1].set_xlabel("time [s]")
         if not legend:
             return
-        _legend_below(axes[0].figure, [Line2D([], [], color=CONTROLLER_COLORS.get(r.controller.law, "k"), label=_label(r))
-                            for r in results])
+        _legend_below(axes[0].figure, [Line2D([], [], color=color, label=label) for color, label in styles])
 
 
-def plot_tracking_errors(results: Sequence[Any], *, title: str | None = None) -> Any:
+def plot_tracking_errors(results: Sequence[Any], *, title: str | None = None,
+                         labels: Sequence[str] | None = None) -> Any:
     """The x, y and z tracking errors x_d - x [mm] of several runs (the paper's Figs. 3-5, 9-11).
 
     Parameters
@@ -362,13 +390,23 @@ def plot_tracking_errors(results: Sequence[Any], *, title: str | None = None) ->
     results : sequence of SimResult
         Typically NPD, PD-SMC and NPD-SMC on one case, overlaid.
     title : str, optional
+        Figure title (default "Tracking errors").
+    labels : sequence of str, optional
+        One legend label per run, each drawn in its own colour (e.g. one controller with the
+        paper's and the tuned gains); default: the controller's name and colour.
 
     Returns
     -------
     matplotlib.figure.Figure
+        Three panels (x, y, z), one line per run.
+
+    Raises
+    ------
+    ValueError
+        If ``labels`` and ``results`` differ in length.
     """
     fig, axes = new_figure(3, 1)
-    _plot_series(results, axes[:, 0], lambda r: 1e3 * r.errors, "{axis} error\n[mm]")
+    _plot_series(results, axes[:, 0], lambda r: 1e3 * r.errors, "{axis} error\n[mm]", labels=labels)
     with style():
         fig.suptitle(title or "Tracking errors")
     return fig
@@ -380,12 +418,16 @@ def plot_torques(results: Sequence[Any], *, title: str | None = None, limit: flo
     Parameters
     ----------
     results : Sequence[Any]
+        Runs (:class:`~delta_ctrl.simulate.SimResult`), one line each per panel.
     title : str, optional
+        Figure title (default "Joint torques").
     limit : float, optional
+        Torque limit [N m], drawn as dashed lines at +- limit.
 
     Returns
     -------
     Any
+        The matplotlib figure, one panel per joint.
     """
     fig, axes = new_figure(3, 1)
     _plot_series(results, axes[:, 0], lambda r: r.tau, "joint {i} torque\n[N m]",
@@ -401,11 +443,14 @@ def plot_simulation(results: Sequence[Any], *, title: str | None = None) -> Any:
     Parameters
     ----------
     results : Sequence[Any]
+        Runs (:class:`~delta_ctrl.simulate.SimResult`).
     title : str, optional
+        Figure title (default "Closed-loop run").
 
     Returns
     -------
     Any
+        The matplotlib figure: three error panels [mm], three torque panels [N m].
     """
     fig, axes = new_figure(6, 1, row_height=1.5)
     _plot_series(results, axes[:3, 0], lambda r: 1e3 * r.errors, "{axis} error [mm]")
@@ -421,11 +466,14 @@ def plot_paths_3d(results: Sequence[Any], *, title: str | None = None) -> Any:
     Parameters
     ----------
     results : Sequence[Any]
+        Runs (:class:`~delta_ctrl.simulate.SimResult`); the first one's desired path is drawn too.
     title : str, optional
+        Figure title (default "Plate path: desired and actual").
 
     Returns
     -------
     Any
+        The matplotlib figure (one 3D axes).
     """
     with style():
         fig = plt.figure(figsize=(6.0, 4.8), constrained_layout=True)
@@ -451,12 +499,16 @@ def plot_gain_curves(gains: Any, *, e_max: float = 2.0, ed_max: float = 4.0) -> 
     Parameters
     ----------
     gains : Any
+        The :class:`~delta_ctrl.gains.Gains`.
     e_max : float, optional
+        Largest position error shown [rad].
     ed_max : float, optional
+        Largest rate error shown [rad/s].
 
     Returns
     -------
     Any
+        The matplotlib figure: K_p [N m/rad] and K_d [N m s/rad] against the error.
     """
     import numpy as np  # noqa: PLC0415
 
@@ -495,10 +547,12 @@ def plot_margins(curves: Mapping[str, Any], *, title: str | None = None) -> Any:
     curves : mapping of str to MarginCurve
         Label (e.g. ``"case 1"``) to :class:`~delta_ctrl.certificate.MarginCurve`.
     title : str, optional
+        Figure title (default names the inequalities).
 
     Returns
     -------
     matplotlib.figure.Figure
+        One panel per inequality, margins [N m] against V_m [rad/s].
     """
     import numpy as np  # noqa: PLC0415
 
@@ -536,10 +590,12 @@ def plot_loop(omega: Any, responses: Sequence[Any], dt: float, *, title: str | N
     dt : float
         The control period [s] (marks the Nyquist frequency).
     title : str, optional
+        Figure title (default says where the loops are broken).
 
     Returns
     -------
     matplotlib.figure.Figure
+        Magnitude [dB], phase [deg] and Nyquist panels, one curve per joint.
     """
     import numpy as np  # noqa: PLC0415
 
@@ -586,10 +642,12 @@ def plot_poles(trajectory: Sequence[Any], points: Sequence[Any] = (), *, title: 
     points : sequence of PointResult, optional
         Named points, drawn in the z-plane as crosses.
     title : str, optional
+        Figure title (default "Poles of the sampled-data loop along the trajectory").
 
     Returns
     -------
     matplotlib.figure.Figure
+        The z-plane with the unit circle, and spectral radius and least damping against time.
     """
     import numpy as np  # noqa: PLC0415
 
@@ -642,12 +700,14 @@ def plot_tuning_convergence(results: Any, *, title: str | None = None) -> Any:
     results : TuningResult or mapping of str to TuningResult
         One run, or several labelled runs on the same axes.
     title : str, optional
+        Axes title (default "Tuning: convergence").
 
     Returns
     -------
     matplotlib.figure.Figure
+        The best objective so far [mm] against the number of candidates evaluated.
     """
-    runs, fig, ax = _tuning_axes(results, 2.6)
+    runs, fig, ax = _tuning_axes(results, 2.1)
     with style():
         for k, (label, res) in enumerate(runs.items()):
             it, best = res.convergence()
@@ -670,13 +730,16 @@ def plot_tuning_front(results: Any, *, title: str | None = None) -> Any:
     Parameters
     ----------
     results : TuningResult or mapping of str to TuningResult
+        One tuning, or several by label (one colour each).
     title : str, optional
+        Axes title (default "Tuning: tracking against the margin of (15)").
 
     Returns
     -------
     matplotlib.figure.Figure
+        One point per candidate: margin of (15) [%] against RMSE [mm, log].
     """
-    runs, fig, ax = _tuning_axes(results, 2.8)
+    runs, fig, ax = _tuning_axes(results, 2.5)
     with style():
         for k, (label, res) in enumerate(runs.items()):
             f = res.front()
@@ -697,6 +760,6 @@ def plot_tuning_front(results: Any, *, title: str | None = None) -> Any:
         ax.set_yscale("log")
         ax.set_xlabel("relative margin of (15), (H - rhs) / rhs [%] (fails left of 0)")
         ax.set_ylabel("mean RMSE [mm]")
-        ax.legend(loc="best", markerscale=2)
+        fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncol=3, frameon=False, markerscale=2)
         ax.set_title(title or "Tuning: tracking against the margin of (15)")
     return fig

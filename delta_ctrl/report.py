@@ -112,6 +112,7 @@ class ReportSection:
         Returns
         -------
         Section
+            The section's heading and blocks.
         """
         if self.builder is None:
             raise ConfigError(f"section {self.anchor!r} is built by build_report")
@@ -207,10 +208,12 @@ class DesignReport:
         Parameters
         ----------
         anchor : str
+            The section's anchor (e.g. ``"certificate"``).
 
         Returns
         -------
         Section
+            The section.
         """
         for s in self.sections:
             if s.anchor == anchor:
@@ -223,6 +226,7 @@ class DesignReport:
         Returns
         -------
         str
+            The HTML text.
         """
         return render_html(self)
 
@@ -232,11 +236,14 @@ class DesignReport:
         Parameters
         ----------
         out : str | Path, optional
+            The directory to write (replaced atomically).
         formats : Iterable[str], optional
+            ``"html"`` and/or ``"pdf"``.
 
         Returns
         -------
         dict[str, Path]
+            Format to the file written.
         """
         return write_report(self, out, formats)
 
@@ -248,10 +255,12 @@ def sha256_file(path: str | Path) -> str:
     Parameters
     ----------
     path : str | Path
+        The file.
 
     Returns
     -------
     str
+        64 hexadecimal digits.
     """
     h = hashlib.sha256()
     with open(path, "rb") as fh:
@@ -276,10 +285,12 @@ def terminal_progress(stream: TextIO | None = None) -> Callable[[str], None] | N
     Parameters
     ----------
     stream : TextIO, optional
+        Where to print (default ``sys.stderr``).
 
     Returns
     -------
     Callable[[str], None] | None
+        The printer (one line per stage, with the elapsed time), or None.
     """
     out = stream if stream is not None else sys.stderr
     if not (hasattr(out, "isatty") and out.isatty()):
@@ -334,6 +345,7 @@ def build_report(
     Returns
     -------
     DesignReport
+        The study and its built sections.
 
     Raises
     ------
@@ -414,7 +426,7 @@ def summary_section(study: DesignStudy) -> list[Block]:
             return Cell("not computed")
         text = f"H {v['h']:.3g}, K_pmin {v['kp_min']:.3g}, K_dmin {v['kd_min']:.3g}"
         if s["synthesis_status"] != "ok":
-            return Cell(text + f"; no valid gains ({s['synthesis_status']})", "fail")
+            return Cell(text + f": {s['synthesis_headline']}; not realisable", "fail")
         if s["h_over_torque_limit"]:
             return Cell(text + f"; certified, but H > the torque limit {s['torque_limit']:.3g} N m: not realisable",
                         "fail")
@@ -426,6 +438,34 @@ def summary_section(study: DesignStudy) -> list[Block]:
         acc = ("no scaling of the accelerations" if not a else f"accelerations scaled by {a:.3g}")
         return f"{acc}; or H > {s['h_needed']:.3g} N m (given {study.gains.h:.3g})"
 
+    from .tuning import tuned_summary  # noqa: PLC0415
+
+    tuned = {c: tuned_summary(study, c) for c in sums}
+
+    def tuned_cell(c: int) -> Cell:
+        items = tuned[c]
+        if not items:
+            return Cell("no tuned gains shipped for this case")
+        det = sums[c]["deterministic"]
+
+        def pm(x: float, fmt: str) -> str:
+            return "" if det else f" ± {x:{fmt}}"
+
+        first = next((t for t in items.values() if "paper_rmse_mm" in t), None)
+        parts = [] if first is None else [
+            f"paper gains {first['paper_rmse_mm']:.2f}{pm(first['paper_rmse_ci95_mm'], '.2f')} mm"]
+        ok = True
+        for label, t in items.items():
+            if t["diverged"] or "rmse_mm" not in t:
+                parts.append(f"{label} ({t['file']}): diverged")
+                ok = False
+                continue
+            word = "lower" if t["improvement"] >= 0 else "higher"
+            parts.append(f"{label} ({t['file']}): {t['rmse_mm']:.2f}{pm(t['rmse_ci95_mm'], '.2f')} mm, "
+                         f"{abs(t['improvement']):.1f}{pm(t['improvement_ci95'], '.1f')} % {word} (paired), "
+                         f"{t['verdict']}, peak command {t['peak_command']:.2f} N m")
+        return Cell("; ".join(parts), "" if ok else "fail")
+
     rows = (row("certificate (15)-(17), given gains", verdict),
             row("lowest RMSE (95 % interval)", winner),
             row("NPD+SMC vs NPD: RMSE improvement, paired", imp("npd")),
@@ -433,7 +473,8 @@ def summary_section(study: DesignStudy) -> list[Block]:
             row("the paper's ranking", holds),
             row("RMS / peak torque [N m]", torque),
             row("chattering [N m/step]", chat),
-            row("synthesised gains (10 % margin)", synth),
+            ("tuned gains: RMSE of NPD+SMC (sign), same protocol (95 % interval)", *[tuned_cell(c) for c in sums]),
+            row(f"synthesised gains ({100 * study.settings.synthesis_margin:g} % margin)", synth),
             row("what would certify the given gains", would))
     out: list[Block] = []
     if study.settings.quick:
@@ -539,7 +580,8 @@ def bounds_section(study: DesignStudy) -> list[Block]:
         "alpha and l_d on the case's trajectory.")]
     for c, cs in study.cases.items():
         b = cs.certificate.bounds
-        out += [Heading(f"Case {c} ({b.samples:.0e} samples per bound, {b.seconds:.1f} s)"), b.table()]
+        n = study.settings.replace(samples=b.samples).rows()[0][1]
+        out += [Heading(f"Case {c} ({n} samples per bound, {b.seconds:.1f} s)"), b.table()]
     return out
 
 
@@ -584,8 +626,11 @@ def synthesis_section(study: DesignStudy) -> list[Block]:
                     "sliding term alone saturates the actuator, which the theorem does not model. These gains are "
                     "not realisable on this robot, whatever the certificate below says.", "fail"))
             if cs.synthesised is not None:
-                out.append(Paragraph("Synthesised gains with the same bounds: " + cs.synthesised.verdict(),
-                                     "ok" if cs.synthesised.certified else "fail"))
+                usable = syn.feasible and syn.values["h"] <= cs.torque_limit
+                lead = ("Synthesised gains with the same bounds: " if usable else
+                        "The synthesised gains, not realisable on this robot, with the same bounds: ")
+                out.append(Paragraph(lead + cs.synthesised.verdict(),
+                                     "ok" if cs.synthesised.certified and usable else "fail"))
         if env is not None:
             out.append(Bullets(tuple(env.lines(cert.bounds.V_m.value if cert.bounds.V_m is not None else None))))
     curves = {f"case {c}": cs.margins for c, cs in study.cases.items()}
@@ -676,7 +721,7 @@ def provenance_blocks(study: DesignStudy, pv: Provenance) -> list[Block]:
               tuple((role, Path(path).name, Cell(digest, "hash")) for role, (path, digest) in pv.inputs.items()),
               title="Input files (SHA-256; the full paths are in the robot and gains headings above)"),
         Table((Column("package"), Column("version")), tuple(pv.versions.items()), title="Versions"),
-        Table((Column("setting"), Column("value")), tuple((k, str(v)) for k, v in pv.settings.items()),
+        Table((Column("setting"), Column("value"), Column("name (StudySettings)")), tuple(study.settings.rows()),
               title="Settings"),
         Paragraph(f"The workspace is the built-in default (no file): {study.workspace.describe()}.", "note"),
     ]
@@ -742,8 +787,9 @@ table { max-width: 100%; }
 table.long { page-break-inside: auto; }
 table.long tr { page-break-inside: avoid; }
 table.compact { font-size: 6.8pt; }
-table.compact td, table.compact th { white-space: nowrap; padding: 1pt 3pt; }
-td { overflow-wrap: anywhere; }
+table.compact td { white-space: nowrap; padding: 1pt 3pt; }
+table.compact th { padding: 1pt 3pt; }
+td { overflow-wrap: break-word; }
 td.hash { font-family: "DejaVu Sans Mono", monospace; font-size: 6.5pt; word-break: break-all; }
 figure.half svg { max-height: 112mm; width: auto; max-width: 100%; display: block; margin: 0 auto; }
 ul.note { margin-top: 0; }
@@ -812,6 +858,7 @@ def render_html(report: DesignReport) -> str:
     Parameters
     ----------
     report : DesignReport
+        The built report.
 
     Returns
     -------
@@ -876,10 +923,12 @@ def render_pdf(html_text: str) -> bytes:
     Parameters
     ----------
     html_text : str
+        The HTML document (:func:`render_html`).
 
     Returns
     -------
     bytes
+        The PDF file's content.
 
     Raises
     ------
@@ -904,10 +953,12 @@ def parse_formats(formats: str | Iterable[str]) -> tuple[str, ...]:
     Parameters
     ----------
     formats : str | Iterable[str]
+        Comma-separated names or a sequence of them.
 
     Returns
     -------
     tuple[str, ...]
+        E.g. ``("html", "pdf")``.
 
     Raises
     ------
@@ -934,6 +985,7 @@ def write_report(report: DesignReport, out: str | Path = DEFAULT_OUT,
     Parameters
     ----------
     report : DesignReport
+        The built report.
     out : str or Path
         The report directory (default ``reports/latest``); its parent must exist.
     formats : str or iterable of str

@@ -77,18 +77,45 @@ def quantile_ci(x: NDArray[np.float64], p: float, level: float = CONFIDENCE) -> 
     return value, low, high
 
 
+def quantile_ci_min_n(p: float, level: float = CONFIDENCE) -> int:
+    """The smallest sample size for which :func:`quantile_ci` of the ``p`` quantile has two finite ends.
+
+    Parameters
+    ----------
+    p : float
+        The quantile, in (0, 1).
+    level : float
+        Confidence level.
+
+    Returns
+    -------
+    int
+        E.g. 72 for the 5 % and 95 % quantiles at 95 %: below it the order-statistic
+        interval is one-sided.
+    """
+    a = (1.0 - level) / 2.0
+    n = 1
+    while int(stats.binom.ppf(a, n, p)) < 1 or int(stats.binom.ppf(1.0 - a, n, p)) + 1 > n:
+        n += 1
+    return n
+
+
 def wilson(k: int, n: int, level: float = CONFIDENCE) -> tuple[float, float, float]:
     """A proportion ``k / n`` with its Wilson score interval: (rate, low, high).
 
     Parameters
     ----------
     k : int
+        Number of successes.
     n : int
+        Number of trials (0 gives NaN).
     level : float, optional
+        Confidence level of the interval.
 
     Returns
     -------
     tuple[float, float, float]
+        The rate and the interval's ends, in [0, 1].
     """
     if n == 0:
         return math.nan, math.nan, math.nan
@@ -113,6 +140,17 @@ def _mean_ci(x: NDArray[np.float64], level: float = CONFIDENCE) -> tuple[float, 
 
 def _interval(v: tuple[float, float, float]) -> dict[str, Any]:
     return {"value": v[0], "ci": [v[1], v[2]]}
+
+
+def _ci_cell(v: dict[str, Any], scale: float = 1e3, fmt: str = ".3f") -> Any:
+    """A statistic and its interval, ``{"value", "ci"}``, as one table cell ``value [lo, hi]`` (default in mm);
+    ``value [n too small]`` where the interval is undefined (too few scenarios)."""
+    from ..tables import Cell  # noqa: PLC0415
+
+    lo, hi = v["ci"]
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        return Cell(f"{scale * v['value']:{fmt}} [n too small]", numeric=True)
+    return Cell(f"{scale * v['value']:{fmt}} [{scale * lo:{fmt}}, {scale * hi:{fmt}}]", numeric=True)
 
 
 def _spearman(x: NDArray[np.float64], y: NDArray[np.float64]) -> float:
@@ -164,13 +202,16 @@ class SweepAnalysis:
         Parameters
         ----------
         name : str
+            A column of the results table (e.g. "margin15", "saturation", "diverged", a parameter).
         case : int
             The paper's case, 1 or 2.
         law : str
+            The controller, "npd", "pd-smc" or "npd-smc".
 
         Returns
         -------
         ndarray
+            Shape (scenarios done,), in the column's unit (SI).
         """
         sel = (self.table["case"] == case) & (self.table["controller"] == law)
         order = np.argsort(self.table["scenario"][sel], kind="stable")
@@ -182,13 +223,16 @@ class SweepAnalysis:
         Parameters
         ----------
         name : str
+            "rmse" or "max_error".
         case : int
             The paper's case, 1 or 2.
         law : str
+            The controller, "npd", "pd-smc" or "npd-smc".
 
         Returns
         -------
         ndarray
+            Shape (scenarios done,) [m].
         """
         v = self.column(name, case, law).astype(float)
         return np.where(self.column("diverged", case, law), np.inf, v)
@@ -202,10 +246,12 @@ class SweepAnalysis:
         case : int
             The paper's case, 1 or 2.
         law : str
+            The controller, "npd", "pd-smc" or "npd-smc".
 
         Returns
         -------
         dict[str, Any]
+            runs, failed, failure_rate and saturation_rate (each {"value", "ci"}), saturated_samples_mean, and per metric (rmse, max_error) the quantiles q05, q50, q95 [m] with intervals.
         """
         div = self.column("diverged", case, law)
         sat = self.column("saturation", case, law)
@@ -231,11 +277,14 @@ class SweepAnalysis:
         case : int
             The paper's case, 1 or 2.
         other : str
+            The controller compared with law.
         law : str, optional
+            The controller whose RMSE comes first in the difference (default NPD-SMC).
 
         Returns
         -------
         dict[str, Any]
+            mean and median [m] with intervals, q05/q95 [m], relative_mean_percent, better_share and the number of pairs (runs that did not diverge).
         """
         a, b = self.errors("rmse", case, law), self.errors("rmse", case, other)
         ok = np.isfinite(a) & np.isfinite(b)
@@ -266,6 +315,7 @@ class SweepAnalysis:
         Returns
         -------
         dict[str, Any]
+            paper (the order, best first), share with its interval, holds_in_most and npd_smc_best_share.
         """
         laws = [law for law in self.spec.controllers]
         paper = sorted(laws, key=lambda law: PAPER_TABLES[case][law][3])
@@ -285,11 +335,14 @@ class SweepAnalysis:
         case : int
             The paper's case, 1 or 2.
         law : str
+            The controller, "npd", "pd-smc" or "npd-smc".
         of : str, optional
+            "rmse", "max_error" or another column of the table.
 
         Returns
         -------
         dict[str, float]
+            Parameter name to correlation in [-1, 1] (NaN for a constant column).
         """
         y = self.errors(of, case, law) if of in ("rmse", "max_error") else self.column(of, case, law)
         return {p: _spearman(self.column(p, case, law).astype(float), y) for p in self.parameters}
@@ -305,6 +358,7 @@ class SweepAnalysis:
         Returns
         -------
         dict[str, Any]
+            min, max, median of the margin [N m], certified_share with its interval, spearman_rmse per controller and the bounds used.
         """
         law0 = self.spec.controllers[0]
         m = self.column("margin15", case, law0)
@@ -320,6 +374,7 @@ class SweepAnalysis:
         Returns
         -------
         dict[str, Any]
+            The spec's identity, scenarios done, and per case the controller statistics, paired differences, ranking, sensitivity and margin.
         """
         others = [o for o in ("npd", "pd-smc") if o in self.spec.controllers and "npd-smc" in self.spec.controllers]
         return {
@@ -351,23 +406,28 @@ class SweepAnalysis:
         Returns
         -------
         Any
+            One row per controller.
         """
-        from ..tables import Cell, Column, Table
-
-        def ci(v: dict[str, Any]) -> Cell:
-            lo, hi = v["ci"]
-            return Cell(f"{1e3 * v['value']:.3f} [{1e3 * lo:.3f}, {1e3 * hi:.3f}]", numeric=True)
+        from ..tables import Column, Table
 
         rows = []
         for law in self.spec.controllers:
             s = self.controller_stats(case, law)
-            rows.append((LAW_TITLES[law], ci(s["rmse"]["q05"]), ci(s["rmse"]["q50"]), ci(s["rmse"]["q95"]),
-                         ci(s["max_error"]["q95"]), 100 * s["failure_rate"]["value"],
+            mm = [_ci_cell(v) for v in (s["rmse"]["q05"], s["rmse"]["q50"], s["rmse"]["q95"], s["max_error"]["q95"])]
+            rows.append((LAW_TITLES[law], *mm, 100 * s["failure_rate"]["value"],
                          100 * s["saturation_rate"]["value"]))
         cols = (Column("controller"), Column("RMSE 5 %", "mm"), Column("RMSE 50 %", "mm"), Column("RMSE 95 %", "mm"),
                 Column("max error 95 %", "mm"), Column("failed", "%", ".2f"), Column("saturated", "%", ".1f"))
+        need = {q: quantile_ci_min_n(q) for q in QUANTILES}
+        short = [q for q in QUANTILES if self.scenarios_done < need[q]]
+        plural = len(short) > 1
+        notes = (() if not short else (
+            f"n too small: the distribution-free 95 % interval{'s' if plural else ''} of the "
+            + " and ".join(f"{100 * q:g} %" for q in short) + f" quantile{'s need' if plural else ' needs'} at least "
+            + " and ".join(sorted({str(need[q]) for q in short})) + f" scenarios (here {self.scenarios_done}; "
+            "below that one end is undefined)",))
         return Table(cols, rows, title=f"Case {case}: RMSE (34) and max error over {self.scenarios_done} scenarios, "
-                                       "quantile [95 % interval]")
+                                       "quantile [95 % interval]", notes=notes)
 
     def paired_table(self, case: int) -> Any:
         """The paired differences RMSE(NPD-SMC) - RMSE(other) [mm] (a :class:`~delta_ctrl.tables.Table`).
@@ -380,15 +440,12 @@ class SweepAnalysis:
         Returns
         -------
         Any
+            One row per difference npd-smc - <other>.
         """
-        from ..tables import Cell, Column, Table
+        from ..tables import Column, Table
 
-        def ci(v: dict[str, Any], scale: float, fmt: str) -> Cell:
-            lo, hi = v["ci"]
-            return Cell(f"{scale * v['value']:{fmt}} [{scale * lo:{fmt}}, {scale * hi:{fmt}}]", numeric=True)
-
-        rows = [(key, ci(p["mean"], 1e3, "+.3f"), ci(p["median"], 1e3, "+.3f"),
-                 ci(p["relative_mean_percent"], 1.0, "+.1f"), ci(p["better_share"], 100.0, ".1f"), p["pairs"])
+        rows = [(key, _ci_cell(p["mean"], 1e3, "+.3f"), _ci_cell(p["median"], 1e3, "+.3f"),
+                 _ci_cell(p["relative_mean_percent"], 1.0, "+.1f"), _ci_cell(p["better_share"], 100.0, ".1f"), p["pairs"])
                 for key, p in self.as_paired(case).items()]
         cols = (Column("difference"), Column("mean", "mm"), Column("median", "mm"), Column("mean relative", "%"),
                 Column("NPD+SMC better", "% of scenarios"), Column("pairs", "", "d"))
@@ -406,6 +463,7 @@ class SweepAnalysis:
         Returns
         -------
         str
+            One sentence, with the share [%] and its 95 % interval.
         """
         r = self.ranking(case)
         verdict = {True: "holds", False: "does not hold", None: "is not resolved"}[r["holds_in_most"]]
@@ -425,6 +483,7 @@ class SweepAnalysis:
         Returns
         -------
         str
+            One sentence, margins [N m] and correlations.
         """
         mg = self.margin(case)
         return (f"Margin of (15): {mg['min']:+.3f} to {mg['max']:+.3f} N m (certified in "
@@ -439,10 +498,12 @@ class SweepAnalysis:
         case : int
             The paper's case, 1 or 2.
         top : int, optional
+            How many parameters to name.
 
         Returns
         -------
         str
+            One sentence per controller, the parameters with their correlations.
         """
         sens = {law: self.sensitivity(case, law) for law in self.spec.controllers}
         names = sorted(self.parameters, key=lambda p: -max(abs(np.nan_to_num(sens[law][p])) for law in sens))[:top]
@@ -455,6 +516,7 @@ class SweepAnalysis:
         Returns
         -------
         str
+            The tables and sentences of each case, several lines.
         """
         lines = [f"sweep: {self.scenarios_done}/{self.n} scenarios, seed {self.spec.seed}, plant "
                  f"'{self.spec.plant.name}', hold {self.spec.lead_in:g} s, switch '{self.spec.switch}'; "
@@ -475,6 +537,7 @@ class SweepAnalysis:
         Returns
         -------
         dict[str, dict[str, Any]]
+            :meth:`paired` against each other controller of the spec.
         """
         if "npd-smc" not in self.spec.controllers:
             return {}
@@ -493,6 +556,7 @@ class SweepAnalysis:
         Returns
         -------
         Any
+            The matplotlib figure.
         """
         from .plots import plot_distributions
 
@@ -509,6 +573,7 @@ class SweepAnalysis:
         Returns
         -------
         Any
+            The matplotlib figure.
         """
         from .plots import plot_paired
 
@@ -525,6 +590,7 @@ class SweepAnalysis:
         Returns
         -------
         Any
+            The matplotlib figure.
         """
         from .plots import plot_sensitivity
 
@@ -541,6 +607,7 @@ class SweepAnalysis:
         Returns
         -------
         Any
+            The matplotlib figure.
         """
         from .plots import plot_margin
 
@@ -554,15 +621,18 @@ def analyse(spec: SweepSpec, n: int, table: dict[str, NDArray[Any]],
     Parameters
     ----------
     spec : SweepSpec
+        The sweep's scenario specification.
     n : int
         Scenarios asked for (the table may hold fewer, e.g. an unfinished sweep).
     table : dict of ndarray
+        The results table: column name to values, one row per (scenario, case, controller).
     bounds : dict, optional
         The certificate's bounds per case, reported beside the margins.
 
     Returns
     -------
     SweepAnalysis
+        The statistics of the first n scenarios.
     """
     return SweepAnalysis(spec=spec, n=int(n), table=table, bounds=dict(bounds or {}))
 
@@ -583,6 +653,7 @@ def report_section(study: Any) -> list[Any]:
     Returns
     -------
     list of Block
+        Heading, paragraphs, tables and figures of the section.
     """
     from ..tables import Figure, Heading, Paragraph
     from .runner import run_sweep

@@ -600,13 +600,49 @@ class TuningProblem:
         g = gains or self.base
         return synthesize(g, self.bound_values(g.lam), DEFAULT_SYNTHESIS_MARGIN, torque_limit=self.tau_max)
 
-    def certified_infeasible(self) -> str | None:
-        """Why no candidate of the box can meet (15) within tau_max (checked before any run), or None.
+    def least_h(self) -> tuple[float, float]:
+        """The least right side of (15) over the lambda of the box, and that lambda: (lambda [1/s], H [N m]).
 
         The right side of (15) is convex in lambda (alpha(lambda) is a maximum of norms of
         affine functions of lambda, the other terms affine), so its least value over the
-        lambda range is found by a bounded scalar minimisation; if the largest H of the
-        box does not exceed it, no certified candidate exists.
+        lambda range is found by a bounded scalar minimisation (the ends checked too).
+
+        Returns
+        -------
+        (float, float)
+
+        Raises
+        ------
+        ConfigError
+            If the problem has no certificate bounds.
+        """
+        from scipy.optimize import minimize_scalar
+
+        from .certificate import inequalities
+
+        if self.certificate is None:
+            raise ConfigError("this tuning problem has no certificate bounds")
+        lo, hi = self.box.get("lam", (self.fixed.get("lam", self.base.lam),) * 2)
+
+        def rhs15(log_lam: float) -> float:
+            lam = 10.0 ** log_lam
+            return inequalities(self.base.replace(lam=lam), self.bound_values(lam))[0].rhs
+
+        if lo == hi:
+            return lo, rhs15(math.log10(lo))
+        opt = minimize_scalar(rhs15, bounds=(math.log10(lo), math.log10(hi)), method="bounded",
+                              options={"xatol": 1e-6})
+        best_log, best = float(opt.x), float(opt.fun)
+        for edge in (math.log10(lo), math.log10(hi)):
+            if rhs15(edge) < best:
+                best_log, best = edge, rhs15(edge)
+        return 10.0 ** best_log, best
+
+    def certified_infeasible(self) -> str | None:
+        """Why no candidate of the box can meet (15) within tau_max (checked before any run), or None.
+
+        If the largest H of the box does not exceed the least right side of (15) over the
+        lambda range (:meth:`least_h`), no certified candidate exists.
 
         Returns
         -------
@@ -615,28 +651,11 @@ class TuningProblem:
         """
         if not (self.certified and self.certificate is not None):
             return None
-        from scipy.optimize import minimize_scalar
-
-        from .certificate import inequalities
-
         lo, hi = self.box.get("lam", (self.fixed.get("lam", self.base.lam),) * 2)
         h_max = self.box.get("h", (self.fixed.get("h", self.base.h),) * 2)[1]
-
-        def rhs15(log_lam: float) -> float:
-            lam = 10.0 ** log_lam
-            return inequalities(self.base.replace(lam=lam), self.bound_values(lam))[0].rhs
-
-        if lo == hi:
-            best_log, best = math.log10(lo), rhs15(math.log10(lo))
-        else:
-            opt = minimize_scalar(rhs15, bounds=(math.log10(lo), math.log10(hi)), method="bounded",
-                                  options={"xatol": 1e-6})
-            best_log, best = float(opt.x), float(opt.fun)
-            for edge in (math.log10(lo), math.log10(hi)):
-                if rhs15(edge) < best:
-                    best_log, best = edge, rhs15(edge)
+        lam, best = self.least_h()
         if best >= h_max:
-            return (f"(15) needs H > {best:.4g} N m at the best lambda ({10 ** best_log:.4g} 1/s in "
+            return (f"(15) needs H > {best:.4g} N m at the best lambda ({lam:.4g} 1/s in "
                     f"[{lo:g}, {hi:g}]): infeasible within tau_max = {self.tau_max:g} N m")
         return None
 

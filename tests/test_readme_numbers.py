@@ -284,28 +284,66 @@ def _row(label: str, st: dict[str, Any]) -> None:
           after="### `delta-ctrl tune", extra=3 * 1e3 * st["rmse_std"] / st["realisations"] ** 0.5)
 
 
+def _stability(d: dict[str, Any]) -> tuple[float, float]:
+    """Least two-sided gain margin and |phase margin| over every point of ``delta-ctrl linear --json``."""
+    gm, pm = float("inf"), float("inf")
+    for p in d["points"] + d["trajectory"]:
+        for m in p["margins"]:
+            up = float("inf") if m["gain_margin"] is None else m["gain_margin"]
+            low = 1 / m["gain_margin_lower"] if m["gain_margin_lower"] else float("inf")
+            gm, pm = min(gm, up, low), min(pm, float("inf") if m["phase_margin"] is None else abs(m["phase_margin"]))
+    return gm, pm
+
+
 def test_tuned_gains_table(cert: dict[int, dict[str, Any]], tmp_path: Path) -> None:
-    # the tuner's table rows are compare's runs (same protocol, seeds and ensemble)
+    # the tuner's table rows are compare's runs (same protocol, seeds and ensemble); GM / PM
+    # are delta-ctrl linear's (python-control) least margins over its points
     for c in (1, 2):
-        paper = command_json(["compare", "--case", str(c)])["controllers"]["npd-smc"]
-        _row(f"| {c} | paper |", paper)
-        tuned = command_json(["compare", "--case", str(c), "--gains", str(CONFIGS / f"tuned_case{c}.toml")])
-        _row(f"| {c} | tuned |", tuned["controllers"]["npd-smc"])
-        assert tuned["controllers"]["npd-smc"]["rmse"] < paper["rmse"]  # better than the paper's gains
-        syn = tmp_path / f"syn{c}.toml"
-        syn.write_text("[gains]\n" + "".join(f"{k} = {v!r}\n" for k, v in cert[c]["synthesis"]["gains"].items()))
-        _row(f"| {c} | synthesised |", command_json(["compare", "--case", str(c), "--gains", str(syn)])["controllers"]["npd-smc"])
-    certified = CONFIGS / "tuned_case1_certified.toml"
-    _row("| 1 | tuned-certified |",
-         command_json(["compare", "--case", "1", "--gains", str(certified)])["controllers"]["npd-smc"])
-    d = command_json(["certify", "--case", "1", "--gains", str(certified)])  # exit 0: it passes certify
-    printed = readme_numbers("| 1 | tuned-certified | {} ± {} | {} | {} | certified: margins +{} %, +{} %, +{} % |",
-                             after="### `delta-ctrl tune")[4:]
-    for text, ineq in zip(printed, d["inequalities"]):
-        quoted, half = parse(text)
-        assert abs(_pct(ineq["relative_margin"]) - quoted) <= half * (1 + 1e-9), (text, ineq["relative_margin"])
-    g = d["gains"]
-    check("The best certified gains (λ = {} 1/s, H = {} N·m", [g["lam"], g["h"]], after="### `delta-ctrl tune")
+        files = {"paper": None, "tuned": CONFIGS / f"tuned_case{c}.toml", "synthesised": tmp_path / f"syn{c}.toml"}
+        files["synthesised"].write_text("[gains]\n" + "".join(f"{k} = {v!r}\n"
+                                                              for k, v in cert[c]["synthesis"]["gains"].items()))
+        rmse = {}
+        for label, f in files.items():
+            gains = [] if f is None else ["--gains", str(f)]
+            st = command_json(["compare", "--case", str(c), *gains])["controllers"]["npd-smc"]
+            _row(f"| {c} | {label} |", st)
+            gm, pm = _stability(command_json(["linear", "--case", str(c), "--plant", "lab", *gains]))
+            check(f"| {c} | {label} | {{}} ± {{}} | {{}} | {{}} | {{}} / {{}}° |",
+                  [1e3 * st["rmse"], 1e3 * st["rmse_ci95"], 1e3 * st["max_error"], st["rms_torque_all"], gm, pm],
+                  after="### `delta-ctrl tune", extra=3 * 1e3 * st["rmse_std"] / st["realisations"] ** 0.5)
+            rmse[label] = st["rmse"]
+        assert rmse["tuned"] < rmse["paper"]  # better than the paper's gains
+
+
+def test_tuned_gains_stability_prose(tmp_path: Path) -> None:
+    from delta_ctrl.controllers import ControllerSpec
+    from delta_ctrl.plant import load_plant
+    from delta_ctrl.tuning import case_problem
+
+    from .test_tuning_stability import MARGINAL, MARGINAL_CERTIFIED
+
+    files = {}
+    for name, g in {**{c: MARGINAL[c] for c in (1, 2)}, "certified": MARGINAL_CERTIFIED}.items():
+        files[name] = tmp_path / f"old_{name}.toml"
+        files[name].write_text("[gains]\n" + "".join(f"{k} = {v!r}\n" for k, v in g.items()))
+    old = [command_json(["compare", "--case", str(c), "--gains", str(files[c])])["controllers"]["npd-smc"]["rmse"]
+           for c in (1, 2)]
+    check("the constraint tracked to {} mm and {} mm in the comparison's runs", [1e3 * r for r in old])
+    check("without it the search found {} mm and {} mm", [1e3 * r for r in old])
+    lin = {c: command_json(["linear", "--case", str(c), "--plant", "lab", "--gains", str(files[c])]) for c in (1, 2)}
+    rho2 = max(p["spectral_radius"] for p in lin[2]["points"] + lin[2]["trajectory"])
+    gm1, pm1 = _stability(lin[1])
+    check("yet their sampled loop had a spectral radius of {} in case 2 and a gain margin of {} (phase margin {}°) "
+          "in case 1", [rho2, gm1, pm1])
+    _, pm_cert = _stability(command_json(["linear", "--case", "1", "--plant", "lab", "--gains", str(files["certified"])]))
+    check("it returned gains with a {}° phase margin", [pm_cert])
+    lam, h = case_problem(1, ControllerSpec("npd-smc"), plant=load_plant("lab"), certified=True).least_h()
+    check("(15) needs H > {} N·m at any λ (its least, at λ = {} 1/s), which leaves the PD part less than {} N·m",
+          [h, lam, 3.5 - h])
+    paper = [command_json(["compare", "--case", str(c)])["controllers"]["npd-smc"]["rmse"] for c in (1, 2)]
+    tuned = [command_json(["compare", "--case", str(c), "--gains", str(CONFIGS / f"tuned_case{c}.toml")])[
+        "controllers"]["npd-smc"]["rmse"] for c in (1, 2)]
+    check("(about {}× and {}× lower RMSE)", [p / t for p, t in zip(paper, tuned)], extra=0.5)
 
 
 def test_tuned_gains_prose() -> None:
@@ -313,6 +351,6 @@ def test_tuned_gains_prose() -> None:
     from delta_ctrl.gains import load_gains
 
     check("its Tables 2–3: {} mm in case 1, {} mm in case 2", [1e3 * PAPER_TABLES[c]["npd-smc"][3] for c in (1, 2)])
-    for c in (1, 2):  # "K_pmin = K_pmax, lambda above 100 1/s, H below 0.2 N m"
+    for c in (1, 2):  # "K_pmin above 120 N m/rad, lambda above 150 1/s, H below 0.5 N m"
         g = load_gains(CONFIGS / f"tuned_case{c}.toml")
-        assert g.kp_min == g.kp_max and g.lam > 100.0 and g.h < 0.2
+        assert g.kp_min > 120.0 and g.lam > 150.0 and g.h < 0.5

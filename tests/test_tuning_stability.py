@@ -42,6 +42,12 @@ MARGINAL = {
             h=0.12514328652805423),
 }
 
+#: The certified case-1 gains shipped before it (pass delta-ctrl certify; phase margin 6.4 deg on the case-1 points).
+MARGINAL_CERTIFIED = dict(
+    kp0=1.3251156343385233, kd0=1.7503703718320796, kp_min=1.200964346637177, kp_max=19.38888638709933,
+    kd_min=0.08897777171380813, kd_max=0.08897777171380813, lam=0.58635776974465, alpha1=0.6367052666888233,
+    alpha2=0.8646780771203119, delta1=0.00108260831022514, delta2=0.002963647678686198, h=3.1667798724788874)
+
 
 @pytest.fixture(scope="module")
 def model() -> DeltaModel:

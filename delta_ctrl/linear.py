@@ -583,10 +583,12 @@ def loops_at_a_time(Lw: NDArray[np.complex128]) -> NDArray[np.complex128]:
     Parameters
     ----------
     Lw : ndarray, shape (..., n, n)
+        Return ratios L(exp(j w T)) at the torque, any batch shape in front.
 
     Returns
     -------
     ndarray, shape (..., n)
+        L_i of every joint i.
     """
     n = Lw.shape[-1]
     M = np.eye(n) + Lw
@@ -815,6 +817,7 @@ class StabilityRequirement:
         Returns
         -------
         ndarray
+            Elementwise; 0 where the requirement is met.
         """
         rho, g, pm = (np.asarray(a, dtype=float) for a in (spectral_radius, gain_margin, phase_margin))
         v = np.maximum(0.0, rho - self.spectral_radius) / (1.0 - self.spectral_radius + 1e-3)
@@ -828,6 +831,7 @@ class StabilityRequirement:
         Returns
         -------
         str
+            The requirement in words.
         """
         return (f"gain margin >= {self.gain_margin:g} ({20 * math.log10(self.gain_margin):.3g} dB) and phase margin "
                 f">= {self.phase_margin:g} deg either way, spectral radius <= {self.spectral_radius:g}")
@@ -838,6 +842,7 @@ class StabilityRequirement:
         Returns
         -------
         dict
+            The three figures (the phase margin in degrees).
         """
         return {"gain_margin": self.gain_margin, "phase_margin_deg": self.phase_margin,
                 "spectral_radius": self.spectral_radius}
@@ -866,10 +871,12 @@ class StabilityFigures:
         Parameters
         ----------
         k : int
+            Index of the gain set.
 
         Returns
         -------
         dict
+            spectral_radius, gain_margin, gain_margin_upper, gain_margin_lower, phase_margin.
         """
         return {name: _finite(float(getattr(self, name)[k])) for name in
                 ("spectral_radius", "gain_margin", "gain_margin_upper", "gain_margin_lower", "phase_margin")}
@@ -890,6 +897,7 @@ def linear_gain_arrays(gains: Sequence[Gains], spec: ControllerSpec | None = Non
     Parameters
     ----------
     gains : sequence of Gains
+        The gain sets, in order.
     spec : ControllerSpec, optional
         The law (default NPD-SMC with sign).
     n : int
@@ -1051,6 +1059,7 @@ class LoopScreen:
         Returns
         -------
         LoopScreen
+            One screen over every (plant, point) pair.
 
         Raises
         ------

@@ -448,6 +448,7 @@ class TuningProblem:
         Returns
         -------
         list of OperatingPoint
+            The points, named as delta-ctrl linear names them.
         """
         from types import SimpleNamespace
 
@@ -465,6 +466,7 @@ class TuningProblem:
         Parameters
         ----------
         candidates : sequence of (Gains, float)
+            Gains and phi (phi does not enter: the switching term is excluded).
 
         Returns
         -------
@@ -610,6 +612,7 @@ class TuningProblem:
         Returns
         -------
         (float, float)
+            The lambda of the least right side [1/s] and that right side [N m].
 
         Raises
         ------
@@ -767,6 +770,7 @@ class TuningProblem:
         Parameters
         ----------
         gains : Gains
+            The gains to check (the problem's law).
 
         Returns
         -------

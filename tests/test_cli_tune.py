@@ -85,3 +85,18 @@ def test_small_tune_writes_gains_that_compare_reproduces(tmp_path: Path, capsys:
     cmp = json.loads(capsys.readouterr().out)["controllers"]["npd-smc"]
     for key in ("rmse", "max_error", "rms_torque_all", "chattering"):
         assert cmp[key] == pytest.approx(rows["tuned"][key], rel=1e-12), key
+    # and it meets the stability requirement in delta-ctrl linear (python-control), not only on the screen
+    from .test_tuning_stability import assert_meets_requirement
+
+    assert data["stability_check"]["passed"] and rows["tuned"]["stability"]["violation"] == 0.0
+    assert main(["linear", "--case", "1", "--plant", "lab", "--gains", str(out_file), "--json"]) == 0
+    assert_meets_requirement(json.loads(capsys.readouterr().out))
+
+
+@pytest.mark.parametrize("flag, value, words", [("--gain-margin", "0.5", "gain margin must be a number >= 1"),
+                                                 ("--phase-margin", "200", "phase margin must be in [0, 180)"),
+                                                 ("--spectral-radius", "1.5", "spectral radius must be in (0, 1]")])
+def test_bad_stability_requirement_exits_2(capsys: pytest.CaptureFixture[str], flag: str, value: str, words: str) -> None:
+    code, _, err = _run(capsys, "--case", "1", flag, value)
+    assert code == 2
+    _one_line_error(err, words)

@@ -6,11 +6,12 @@ search ensemble), the tuner's holds. Goals (issue 11): the batched path >= 20x t
 evaluations per second of the loop; ``tune --budget 2000`` under 60 s on 2 cores. Both are
 measured here, on this machine as it is loaded now (the script prints the load average).
 
-Why the 20x cannot be reached on 2 cores is measured too: the batched path maps the same
-compiled run serially (one thread) and on two threads. ``loop / serial batch`` is what
-batching saves per run (the Python and call overhead around one compiled run), ``serial /
-threads`` what the second core adds (<= 2); their product is the ratio, so 20x needs a single
-run to spend over 90 % of its time outside the compiled loop.
+Why the 20x cannot be reached on 2 cores is measured too. Batching can only (a) put the
+second core to work and (b) save the fixed cost of a single run outside its compiled loop
+(Python, argument packing, the call): with a fixed cost f per run, measured here on runs of
+two samples, the ratio is at most ``2 / (1 - f / t_run)``, so 20x needs a single run to spend
+over 90 % of its time outside the compiled loop. The batch mapped serially (one thread) is
+printed too: on this machine it is *slower* per step than single runs (one large mapped call).
 
 The stability screen (delta_ctrl.linear.LoopScreen, the tuner's constraint) is timed for
 the same candidates against python-control's per-candidate analysis at the same points
@@ -87,10 +88,19 @@ def batched_against_loop(n_cand: int) -> None:
     print(f"loop of single compiled runs            {n / t_loop:8.1f} evaluations/s  {1e6 * t_loop / steps:6.3f} us/step"
           f"   same objectives: {same(batched, looped)}")
     print(f"batched / loop                          {ratio:8.2f}x   goal >= 20x: {verdict(ratio, 20)}")
-    print(f"  = loop / serial batch (overhead batching saves) {t_loop / t_serial:5.2f}x"
-          f"  x  serial / threads (the second core) {t_serial / t_batch:5.2f}x")
-    print(f"  a single run spends {100 * (1 - t_serial / t_loop):.0f} % of its time outside the compiled loop; "
-          f"on 2 cores batching can give at most 2 x {t_loop / t_serial:.2f} = {2 * t_loop / t_serial:.2f}x")
+    # the fixed cost of one run outside its compiled loop: single runs of two samples
+    tiny = Reference(traj.t[:2], traj.q[:2], traj.qd[:2], traj.x[:2])
+    g0, phi0 = cands[0]
+    reps = 200
+    sim.run_many(tiny, [g0], [spec], check=False)
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        sim.run_many(tiny, [g0], [ControllerSpec("npd-smc", "sign", phi0)], check=False)
+    fixed = (time.perf_counter() - t0) / reps
+    share = fixed * n * k / t_loop
+    print(f"  fixed cost of a single run outside its compiled loop {1e3 * fixed:.3f} ms, {100 * share:.1f} % of the "
+          f"loop's {1e3 * t_loop / (n * k):.2f} ms per run: on 2 cores batching can give at most "
+          f"2 / (1 - {share:.3f}) = {2 / (1 - share):.2f}x")
 
     screened = TuningProblem(model, load_plant("lab"), traj, spec)
     t0 = time.perf_counter()

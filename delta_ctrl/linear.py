@@ -1161,8 +1161,15 @@ class PointResult:
 
     @property
     def worst_joint(self) -> JointMargins | None:
-        """The joint loop with the smallest delay margin (None if margins were not computed)."""
-        return min(self.margins, key=lambda m: m.delay_margin) if self.margins else None
+        """The joint loop with the smallest delay margin (None if margins were not computed).
+
+        Joints whose delay margins agree to 1e-9 relative (symmetric ones, e.g. joints 1 and 2
+        at a point half-way between their arms) are a tie, broken by the lowest index, not by
+        round-off."""
+        if not self.margins:
+            return None
+        least = min(m.delay_margin for m in self.margins)
+        return next(m for m in self.margins if m.delay_margin <= least + 1e-9 * abs(least))
 
     def as_dict(self) -> dict[str, Any]:
         """Plain dict for JSON.

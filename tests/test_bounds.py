@@ -246,6 +246,31 @@ def test_compiled_refinement_equals_interpreted(model: DeltaModel, engine: Bound
         assert eng.value_at(k, got[k].argmax) == pytest.approx(got[k].value, rel=1e-10)
 
 
+def test_refinement_on_threads_equals_one_thread(model: DeltaModel) -> None:
+    """The bounds' solves spread over two threads give the same bounds and maximisers as on one
+    thread, exactly (tolerance 0: the same solves of the same NLPs from the same starts)."""
+    names = ["beta1", "beta2", "K_c", "K_G", "mu", "l_d"]
+    got = {}
+    for threads in (1, 2):
+        eng = BoundsEngine(model, Workspace(joint_speed_bound=V_M), refine_threads=threads)
+        got[threads] = eng.compute(names, 2**12, V_m=V_M, show_progress=False)
+    for k in names:
+        assert got[1][k].convergence[-1][0] == "refined"
+        assert got[2][k].value == got[1][k].value
+        assert got[2][k].argmax == got[1][k].argmax
+
+
+def test_top_equals_the_tail_of_the_full_sort() -> None:
+    """The sampling's pool selection (argpartition) picks the indices of argsort's tail, ties included."""
+    from delta_ctrl.bounds import _top
+
+    rng = np.random.default_rng(0)
+    for trial in range(300):
+        n = int(rng.integers(1, 2000))
+        vals = rng.random(n) if trial % 3 else np.round(rng.random(n), 2)  # every third with ties
+        np.testing.assert_array_equal(_top(vals, 64), np.argsort(vals)[-64:])
+
+
 @pytest.mark.parametrize("name", ["beta1", "beta2", "K_c", "K_G", "mu", "l_d"])
 def test_each_bound_class_agrees_with_itself_and_the_grid_wrappers(model: DeltaModel, engine: BoundsEngine,
                                                                    name: str) -> None:
@@ -299,3 +324,19 @@ def test_an_unknown_bound_name_is_a_config_error(engine: BoundsEngine) -> None:
             sampled_bound(bad)
     with pytest.raises(ConfigError, match="unknown bound"):
         engine.compute(["beta3"], 16, show_progress=False)
+
+
+def test_bounds_that_do_not_depend_on_v_m_are_reused_and_equal_a_fresh_computation(model: DeltaModel) -> None:
+    """A second compute() at another V_m (the report's second case) takes beta1, beta2, K_c and
+    K_G from the engine's memo: they equal a fresh engine's exactly (tolerance 0, the same
+    Sobol points and solves), while mu and l_d are recomputed at the new V_m."""
+    names = ["beta1", "beta2", "K_c", "K_G", "mu", "l_d"]
+    ws = Workspace(joint_speed_bound=V_M)
+    eng = BoundsEngine(model, ws)
+    eng.compute(names, 2**11, V_m=V_M, show_progress=False)
+    again = eng.compute(names, 2**11, V_m=0.5 * V_M, show_progress=False)
+    fresh = BoundsEngine(model, ws).compute(names, 2**11, V_m=0.5 * V_M, show_progress=False)
+    assert len(eng._memo) == 4
+    for k in names:
+        assert again[k].value == fresh[k].value and again[k].argmax == fresh[k].argmax
+        assert again[k].convergence == fresh[k].convergence

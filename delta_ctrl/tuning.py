@@ -909,7 +909,7 @@ class TuningResult:
             rows.append((label, Cell(f"{1e3 * s['rmse']:.3f} ± {1e3 * s['rmse_ci95']:.3f}", numeric=True),
                          1e3 * s["max_error"], e.peak_command, s["rms_torque_all"], s["chattering"],
                          100 * e.saturated_fraction, _stability_cell(e),
-                         Cell(verdict, "ok" if verdict == "certified" else "fail"), Cell(margins, numeric=True)))
+                         Cell(verdict, "ok" if verdict == "certified" else "fail"), Cell(margins)))
         notes = (f"peak command: the controller's torque before the actuators' limit tau_max = {tau_max:g} N m; "
                  "saturated: share of samples and joints above it",
                  "margins: relative, (lhs - rhs) / rhs of (15)-(17) at the gains' lambda")

@@ -69,6 +69,7 @@ __all__ = [
     "Provenance",
     "DesignReport",
     "build_report",
+    "elsewhere_note",
     "render_html",
     "render_pdf",
     "write_report",
@@ -169,6 +170,9 @@ class Provenance:
     """The command line, when run from the CLI."""
     started: float | None = None
     """``time.perf_counter()`` when the wall time began (the CLI's start, else the build's)."""
+    elsewhere: dict[str, float] = field(default_factory=dict)
+    """Stages run meanwhile in the second process that builds sections [s] (not in
+    :attr:`timings`, whose rows add up to the wall time)."""
 
     def timing_rows(self) -> list[tuple[str, float]]:
         """Every stage, then ``other`` (what no stage covers) and the wall time so far.
@@ -315,6 +319,7 @@ def build_report(
     command: str = "",
     sections: Iterable[ReportSection] = SECTIONS,
     started: float | None = None,
+    processes: int | None = None,
 ) -> DesignReport:
     """Compute the study and build every section of the report.
 
@@ -341,6 +346,10 @@ def build_report(
     started : float, optional
         ``time.perf_counter()`` at the start of the wall time the timing table adds up to
         (default: now).
+    processes : int, optional
+        Processes that build the sections and render their figures: 2 (default where the
+        machine has two cores and can fork) shares them between this process and a forked
+        one; 1 builds them here, one after the other. The report is the same.
 
     Returns
     -------
@@ -364,17 +373,145 @@ def build_report(
     prov = Provenance(date=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"), versions=_versions(),
                       inputs=inputs, settings=study.settings.as_dict(), timings=timings, command=command,
                       started=started)
-    for spec in specs:
-        if spec.builder is None:
-            continue
-        say(f"section '{spec.heading}'")
-        t0 = time.perf_counter()
-        built.append(spec.build(study))
-        timings[f"section {spec.anchor}"] = time.perf_counter() - t0
+    todo = [spec for spec in specs if spec.builder is not None]
+    svg: dict[int, str] = {}
+    built = _build_sections(todo, study, timings, prov.elsewhere, svg, say,
+                            processes if processes is not None else _default_processes())
     for spec in specs:
         if spec.builder is None:
             built.append(Section(spec.anchor, spec.heading, provenance_blocks(study, prov)))
-    return DesignReport(study, built, prov)
+    return DesignReport(study, built, prov, svg=svg)
+
+
+def _default_processes() -> int:
+    """Processes that build the sections: two on a machine of two cores or more where
+    processes can be forked (they inherit the computed study), else one."""
+    import multiprocessing  # noqa: PLC0415
+
+    from .numeric import MAP_THREADS  # noqa: PLC0415
+
+    return 2 if MAP_THREADS >= 2 and "fork" in multiprocessing.get_all_start_methods() else 1
+
+
+class _RenderedElsewhere:
+    """The ``make`` of a figure whose SVG a second process rendered (it is in the report's cache)."""
+
+    def __call__(self) -> Any:
+        raise RuntimeError("this figure was rendered to SVG by the process that built its section; "
+                           "its SVG is in DesignReport.svg")
+
+
+def _build_one(spec: ReportSection, study: DesignStudy, say: Callable[[str], None],
+               render: bool = True) -> tuple[Section, list[str], float, float]:
+    """Build one section and (``render``) its figures' SVG: (section, SVGs, build seconds, SVG seconds)."""
+    say(f"section '{spec.heading}'")
+    t0 = time.perf_counter()
+    section = spec.build(study)
+    t1 = time.perf_counter()
+    if not render:
+        return section, [], t1 - t0, 0.0
+    from .plotting import figure_svg  # noqa: PLC0415
+
+    svgs = [figure_svg(b.make()) for b in section.blocks if isinstance(b, Figure)]
+    return section, svgs, t1 - t0, time.perf_counter() - t1
+
+
+def _claim(counter: Any, n: int) -> int | None:
+    """The next unclaimed index below ``n`` of a shared counter, or None when all are claimed."""
+    with counter.get_lock():
+        i = counter.value
+        if i >= n:
+            return None
+        counter.value = i + 1
+        return i
+
+
+def _build_sections(todo: list[ReportSection], study: DesignStudy, timings: dict[str, float],
+                    elsewhere: dict[str, float], svg: dict[int, str], say: Callable[[str], None],
+                    processes: int) -> list[Section]:
+    """Build the sections ``todo`` in order, each with its figures rendered to SVG (into ``svg``).
+
+    With ``processes = 2`` a forked second process (which inherits the computed study) and
+    this one take the next unbuilt section in turn, so that the two cores share the work;
+    the second process sends its sections back (figures as SVG). The stages of this
+    process go into ``timings`` (they add up to its wall time, with the wait for the second
+    process); those of the second process into ``elsewhere``. A section the second process
+    could not build (or send) is built here, so that its error, if any, is raised here.
+    """
+    results: dict[int, tuple[Section, list[str], float, float]] = {}
+    own: set[int] = set()
+    worker = None
+    if processes >= 2 and len(todo) > 1:
+        import multiprocessing  # noqa: PLC0415
+
+        ctx = multiprocessing.get_context("fork")
+        counter = ctx.Value("i", 0)
+        receive, send = ctx.Pipe(duplex=False)
+        worker = ctx.Process(target=_section_worker, args=(todo, study, counter, send, say), daemon=True)
+        worker.start()
+        send.close()
+        try:
+            while (i := _claim(counter, len(todo))) is not None:
+                results[i] = _build_one(todo[i], study, say)
+                own.add(i)
+            t0 = time.perf_counter()
+            try:
+                remote = receive.recv()
+            except (EOFError, OSError):  # the second process died: its sections are built here
+                remote = {}
+            worker.join()
+            timings["waiting for the second process (building sections)"] = time.perf_counter() - t0
+        finally:
+            receive.close()
+            if worker.is_alive():
+                worker.terminate()
+                worker.join()
+        for i, (section, svgs, t_build, t_svg) in remote.items():
+            results[i] = (section, svgs, t_build, t_svg)
+            elsewhere[f"section {todo[i].anchor}"] = t_build
+            elsewhere["rendering: figures (SVG)"] = elsewhere.get("rendering: figures (SVG)", 0.0) + t_svg
+    for i, spec in enumerate(todo):
+        if i not in results:  # one process: the figures are rendered when the HTML is
+            results[i] = _build_one(spec, study, say, render=worker is not None)
+            own.add(i)
+    built = []
+    for i, spec in enumerate(todo):
+        section, svgs, t_build, t_svg = results[i]
+        figures = [b for b in section.blocks if isinstance(b, Figure)]
+        for fig, text in zip(figures, svgs):
+            svg[id(fig)] = text
+        if i in own:
+            timings[f"section {spec.anchor}"] = t_build
+            if t_svg:
+                timings["rendering: figures (SVG)"] = timings.get("rendering: figures (SVG)", 0.0) + t_svg
+        built.append(section)
+    return built
+
+
+def _section_worker(todo: list[ReportSection], study: DesignStudy, counter: Any, send: Any,
+                    say: Callable[[str], None]) -> None:
+    """The second process of :func:`_build_sections`: build the sections it claims, send them back."""
+    import os  # noqa: PLC0415
+    import pickle  # noqa: PLC0415
+
+    done: dict[int, tuple[Section, list[str], float, float]] = {}
+    try:
+        while (i := _claim(counter, len(todo))) is not None:
+            try:
+                section, svgs, t_build, t_svg = _build_one(todo[i], study, say)
+            except Exception:  # noqa: BLE001 - rebuilt by the first process, which raises it
+                break
+            section.blocks = [Figure(_RenderedElsewhere(), b.caption, b.wide) if isinstance(b, Figure) else b
+                              for b in section.blocks]
+            try:
+                pickle.dumps(section)
+            except Exception:  # noqa: BLE001 - not transferable: the first process builds it again
+                continue
+            done[i] = (section, svgs, t_build, t_svg)
+        send.send(done)
+    finally:
+        send.close()
+        os._exit(0)  # no clean-up of the parent's state (atexit, temporary directories) here
 
 
 # ---------------------------------------------------------------------------- sections
@@ -749,8 +886,29 @@ def timing_table(pv: Provenance, note: str = "") -> Table:
     if small:
         shown.append((f"{len(small)} stages under 0.05 s each", sum(small)))
     title = _TIMING_TITLE + " (rendering included; the rows add up to the wall time)"
+    notes = (elsewhere_note(pv),) if pv.elsewhere else ()
     return Table((Column("stage"), Column("seconds", fmt=".2f")), (*shown, *tail),
-                 title=title + (f"; {note}" if note else ""))
+                 title=title + (f"; {note}" if note else ""), notes=notes)
+
+
+def elsewhere_note(pv: Provenance) -> str:
+    """The stages a second process ran meanwhile, in one sentence (empty when there were none).
+
+    Parameters
+    ----------
+    pv : Provenance
+        The report's provenance (its :attr:`Provenance.elsewhere`).
+
+    Returns
+    -------
+    str
+        E.g. "Meanwhile a second process built section sensitivity 5.80 s, ...".
+    """
+    if not pv.elsewhere:
+        return ""
+    parts = ", ".join(f"{k} {v:.2f} s" for k, v in pv.elsewhere.items())
+    return (f"Meanwhile a second process ran (not in the rows, which add up to the wall time; the wait "
+            f"for it is): {parts}.")
 
 
 def _refresh_timing_table(report: DesignReport, note: str = "") -> None:
@@ -781,7 +939,7 @@ td.unit { white-space: nowrap; }
 .fail { color: #a31515; font-weight: bold; }
 .note { color: #444; font-size: 8.5pt; }
 figure { margin: 6pt 0 10pt 0; page-break-inside: avoid; }
-figure svg { max-width: 100%; height: auto; }
+figure svg, figure img { max-width: 100%; height: auto; }
 figcaption { font-size: 8.5pt; color: #333; }
 nav ol { columns: 2; font-size: 9pt; }
 code { font-size: 8.5pt; }
@@ -795,7 +953,7 @@ table.compact td { white-space: nowrap; padding: 1pt 3pt; }
 table.compact th { padding: 1pt 3pt; }
 td { overflow-wrap: break-word; }
 td.hash { font-family: "DejaVu Sans Mono", monospace; font-size: 6.5pt; word-break: break-all; }
-figure.half svg { max-height: 106mm; width: auto; max-width: 100%; display: block; margin: 0 auto; }
+figure.half svg, figure.half img { max-height: 106mm; width: auto; max-width: 100%; display: block; margin: 0 auto; }
 ul.note { margin-top: 0; }
 p.lead { page-break-after: avoid; break-after: avoid; }
 #summary ~ table { table-layout: fixed; width: 100%; }
@@ -948,9 +1106,31 @@ def render_pdf(html_text: str) -> bytes:
     level = log.level
     log.setLevel(logging.ERROR)
     try:
-        return HTML(string=html_text).write_pdf()
+        return HTML(string=_svg_as_images(html_text)).write_pdf()
     finally:
         log.setLevel(level)
+
+
+_INLINE_SVG = re.compile(r"<svg\b.*?</svg>", re.S)
+
+
+def _svg_as_images(html_text: str) -> str:
+    """The HTML with each inline ``<svg>`` as an ``<img>`` of the same SVG (a data URI).
+
+    WeasyPrint draws both with the same SVG renderer, and the pages come out the same (checked
+    pixel by pixel on the design report); but an inline SVG's elements also go through the
+    HTML style cascade (about 15 000 of them in the report), which the image skips: a quarter
+    of the PDF's time. The figure CSS applies to ``figure img`` as to ``figure svg``.
+    """
+    import base64  # noqa: PLC0415
+
+    def image(m: re.Match[str]) -> str:
+        svg = m.group(0)
+        if 'xmlns="http://www.w3.org/2000/svg"' not in svg[: svg.index(">")]:
+            svg = svg.replace("<svg", '<svg xmlns="http://www.w3.org/2000/svg"', 1)
+        return '<img alt="" src="data:image/svg+xml;base64,' + base64.b64encode(svg.encode("utf-8")).decode("ascii") + '">'
+
+    return _INLINE_SVG.sub(image, html_text)
 
 
 def parse_formats(formats: str | Iterable[str]) -> tuple[str, ...]:

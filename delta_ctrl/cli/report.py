@@ -23,6 +23,7 @@ from ..report import (
     FORMATS,
     ReportSettings,
     build_report,
+    elsewhere_note,
     parse_formats,
     pdf_problem,
     terminal_progress,
@@ -113,6 +114,8 @@ def run(args: argparse.Namespace) -> int:
     print(format_table(["stage", "seconds"], [(name, f"{v:.2f}") for name, v in rows[:-1]],
                        title="\nWall time of each stage"))
     print(f"wall time {rows[-1][1]:.1f} s")
+    if report.provenance.elsewhere:
+        print(elsewhere_note(report.provenance))
     return 0
 
 

@@ -1009,9 +1009,14 @@ class Simulator:
 
 
 #: Runs per mapped call are powers of two up to this (a batch of m runs is its binary
-#: decomposition): building a ``Function.map`` costs ~0.15 s, so a handful of sizes is
-#: built once and reused by batches of any size (a tuner's generations vary in size).
-MAX_RUN_BLOCK = 64
+#: decomposition), so that one or two mapped functions serve batches of any size (a
+#: tuner's generations vary in size). Small on purpose: building a ``Function.map`` grows
+#: faster than its size (2 runs of 9040 samples 22 ms, 8 runs 0.23 s, 32 runs 1.1 s,
+#: measured in issue 16), and a simulator builds one per run length, while evaluating 48
+#: runs as 24 calls of two was no slower than one call of 32 and one of 16 (the case-1
+#: comparison, creation included: 0.5-0.8 s against 1.1-2.2 s). Every run is the same
+#: compiled computation whatever the block, so the results do not depend on it.
+MAX_RUN_BLOCK = 2
 
 
 def _run_blocks(m: int) -> list[tuple[int, int]]:

@@ -155,6 +155,7 @@ class CaseStudy:
         settings: StudySettings | None = None,
         progress: Callable[[str], None] | None = None,
         timings: dict[str, float] | None = None,
+        show_progress: bool | None = None,
     ) -> "CaseStudy":
         """Compute the study of one case.
 
@@ -177,6 +178,9 @@ class CaseStudy:
             Called with a line at the start of each stage.
         timings : dict, optional
             Filled with the wall time of each stage [s].
+        show_progress : bool, optional
+            Show the bounds' own progress (a sample counter updated in place); default: when
+            ``progress`` is given.
 
         Returns
         -------
@@ -203,7 +207,9 @@ class CaseStudy:
         tr = trajs["paper"]
         cert = certify_trajectory(model, gains, qd_d=tr.qd, qdd_d=tr.qdd, t=tr.t, samples=cfg.samples, case=case,
                                   trajectory=tr.summary(case), synthesize_margin=cfg.synthesis_margin,
-                                  with_envelope=True, show_progress=progress is not None, engine=engine)
+                                  with_envelope=True,
+                                  show_progress=progress is not None if show_progress is None else show_progress,
+                                  engine=engine)
         syn = cert.synthesis
         synthesised = certify(syn.gains, cert.bounds, case=case) if syn is not None and syn.gains else None
         done()
@@ -305,6 +311,7 @@ class DesignStudy:
         settings: StudySettings | None = None,
         progress: Callable[[str], None] | None = None,
         cases: tuple[int, ...] = CASES,
+        show_progress: bool | None = None,
     ) -> "DesignStudy":
         """Load the inputs and compute the study of each case.
 
@@ -324,6 +331,8 @@ class DesignStudy:
             Called with a line at the start of each stage (the bounds' progress too).
         cases : tuple of int, optional
             The cases to compute (default both).
+        show_progress : bool, optional
+            Show the bounds' own progress (default: when ``progress`` is given).
 
         Returns
         -------
@@ -354,7 +363,8 @@ class DesignStudy:
         engine = BoundsEngine(model, workspace, mm)
         done()
         studies = {c: CaseStudy.compute(c, model=model, gains=g, plant=plant_spec, engine=engine, settings=cfg,
-                                        progress=progress, timings=timings) for c in cases}
+                                        progress=progress, timings=timings, show_progress=show_progress)
+                   for c in cases}
         return cls(params, robot_file, g, gains_file, plant_spec, plant_path, mm, mismatch_file, workspace,
                    studies, cfg, model, engine, timings)
 

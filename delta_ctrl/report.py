@@ -283,13 +283,17 @@ def _versions() -> dict[str, str]:
     return out
 
 
-def terminal_progress(stream: TextIO | None = None) -> Callable[[str], None] | None:
+def terminal_progress(stream: TextIO | None = None, *, start: float | None = None) -> Callable[[str], None] | None:
     """A progress printer on ``stream`` (stderr) when it is a terminal, else None (quiet).
 
     Parameters
     ----------
     stream : TextIO, optional
         Where to print (default ``sys.stderr``).
+    start : float, optional
+        ``time.perf_counter()`` the elapsed time counts from (default: now). The clock is
+        the system's monotonic clock, the same in every process of the machine: a second
+        process's printer given the first one's start shows the same elapsed times.
 
     Returns
     -------
@@ -299,7 +303,7 @@ def terminal_progress(stream: TextIO | None = None) -> Callable[[str], None] | N
     out = stream if stream is not None else sys.stderr
     if not (hasattr(out, "isatty") and out.isatty()):
         return None
-    start = time.perf_counter()
+    start = time.perf_counter() if start is None else start
 
     def show(msg: str) -> None:
         out.write(f"\r[{time.perf_counter() - start:5.1f} s] {msg}".ljust(70) + "\n")
@@ -365,18 +369,28 @@ def build_report(
     """
     started = time.perf_counter() if started is None else started
     say = progress if progress is not None else (lambda msg: None)
-    study = DesignStudy.compute(robot, gains, plant, mismatch=mismatch, settings=settings, progress=progress)
-    timings = dict(study.timings)
-    inputs = {role: (str(p), sha256_file(p)) for role, p in study.inputs().items()}
-    built: list[Section] = []
     specs = list(sections)
-    prov = Provenance(date=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"), versions=_versions(),
-                      inputs=inputs, settings=study.settings.as_dict(), timings=timings, command=command,
-                      started=started)
     todo = [spec for spec in specs if spec.builder is not None]
-    svg: dict[int, str] = {}
-    built = _build_sections(todo, study, timings, prov.elsewhere, svg, say,
-                            processes if processes is not None else _default_processes())
+    n = processes if processes is not None else _default_processes()
+    partner = (_Partner(dict(robot=robot, gains=gains, plant=plant, mismatch=mismatch, settings=settings), CASES[1:],
+                        todo, show=progress is not None, started=started) if n >= 2 and len(CASES) > 1 else None)
+    try:
+        study = DesignStudy.compute(robot, gains, plant, mismatch=mismatch, settings=settings, progress=progress,
+                                    cases=CASES if partner is None else CASES[:1])
+        timings = study.timings  # the report's stages follow the study's
+        if partner is not None:
+            study = partner.complete(study, progress)
+        inputs = {role: (str(p), sha256_file(p)) for role, p in study.inputs().items()}
+        prov = Provenance(date=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+                          versions=_versions(), inputs=inputs, settings=study.settings.as_dict(), timings=timings,
+                          command=command, started=started)
+        if partner is not None:
+            prov.elsewhere.update(partner.timings)  # its cases' stages, then its sections'
+        svg: dict[int, str] = {}
+        built = _build_sections(todo, study, timings, prov.elsewhere, svg, say, partner)
+    finally:
+        if partner is not None:
+            partner.close()
     for spec in specs:
         if spec.builder is None:
             built.append(Section(spec.anchor, spec.heading, provenance_blocks(study, prov)))
@@ -384,13 +398,10 @@ def build_report(
 
 
 def _default_processes() -> int:
-    """Processes that build the sections: two on a machine of two cores or more where
-    processes can be forked (they inherit the computed study), else one."""
-    import multiprocessing  # noqa: PLC0415
-
+    """Processes that compute the report: two on a machine of two cores or more, else one."""
     from .numeric import MAP_THREADS  # noqa: PLC0415
 
-    return 2 if MAP_THREADS >= 2 and "fork" in multiprocessing.get_all_start_methods() else 1
+    return 2 if MAP_THREADS >= 2 else 1
 
 
 class _RenderedElsewhere:
@@ -426,53 +437,61 @@ def _claim(counter: Any, n: int) -> int | None:
         return i
 
 
+#: Sections built by one process, one after the other, because they share a result that
+#: the study keeps (:attr:`DesignStudy.results`): the summary and the tuning section both
+#: read the re-verified tuned gains (:func:`delta_ctrl.tuning.verified_tuned`, about 2 s a
+#: case), which two processes would each compute.
+_BUILT_TOGETHER: tuple[tuple[str, ...], ...] = (("summary", "tuning"),)
+
+
+def _units(todo: list[ReportSection]) -> list[list[int]]:
+    """The sections ``todo`` (indices) in the units a process claims: one section each,
+    except :data:`_BUILT_TOGETHER`, claimed as one unit where its first section is."""
+    index = {spec.anchor: i for i, spec in enumerate(todo)}
+    units: list[list[int]] = []
+    placed: set[int] = set()
+    for i, spec in enumerate(todo):
+        if i in placed:
+            continue
+        group = next((g for g in _BUILT_TOGETHER if spec.anchor in g), (spec.anchor,))
+        unit = [index[a] for a in group if a in index and index[a] not in placed]
+        placed.update(unit)
+        units.append(unit)
+    return units
+
+
 def _build_sections(todo: list[ReportSection], study: DesignStudy, timings: dict[str, float],
                     elsewhere: dict[str, float], svg: dict[int, str], say: Callable[[str], None],
-                    processes: int) -> list[Section]:
+                    partner: "_Partner | None") -> list[Section]:
     """Build the sections ``todo`` in order, each with its figures rendered to SVG (into ``svg``).
 
-    With ``processes = 2`` a forked second process (which inherits the computed study) and
-    this one take the next unbuilt section in turn, so that the two cores share the work;
-    the second process sends its sections back (figures as SVG). The stages of this
-    process go into ``timings`` (they add up to its wall time, with the wait for the second
-    process); those of the second process into ``elsewhere``. A section the second process
-    could not build (or send) is built here, so that its error, if any, is raised here.
+    With a ``partner`` (the second process, which holds the same study) the two processes
+    take the next unbuilt unit of sections (:func:`_units`) in turn, so that the two cores
+    share the work; the partner sends its sections back (figures as SVG). The stages of
+    this process go into ``timings`` (they add up to its wall time, with the wait for the
+    partner); those of the partner into ``elsewhere``. A section the partner could not build
+    (or send) is built here, so that its error, if any, is raised here.
     """
     results: dict[int, tuple[Section, list[str], float, float]] = {}
     own: set[int] = set()
-    worker = None
-    if processes >= 2 and len(todo) > 1:
-        import multiprocessing  # noqa: PLC0415
-
-        ctx = multiprocessing.get_context("fork")
-        counter = ctx.Value("i", 0)
-        receive, send = ctx.Pipe(duplex=False)
-        worker = ctx.Process(target=_section_worker, args=(todo, study, counter, send, say), daemon=True)
-        worker.start()
-        send.close()
-        try:
-            while (i := _claim(counter, len(todo))) is not None:
+    units = _units(todo)
+    shared = partner is not None and partner.building
+    if shared:
+        assert partner is not None
+        while (u := _claim(partner.counter, len(units))) is not None:
+            for i in units[u]:
                 results[i] = _build_one(todo[i], study, say)
                 own.add(i)
-            t0 = time.perf_counter()
-            try:
-                remote = receive.recv()
-            except (EOFError, OSError):  # the second process died: its sections are built here
-                remote = {}
-            worker.join()
-            timings["waiting for the second process (building sections)"] = time.perf_counter() - t0
-        finally:
-            receive.close()
-            if worker.is_alive():
-                worker.terminate()
-                worker.join()
+        t0 = time.perf_counter()
+        remote = partner.sections()
+        timings["waiting for the second process (building sections)"] = time.perf_counter() - t0
         for i, (section, svgs, t_build, t_svg) in remote.items():
             results[i] = (section, svgs, t_build, t_svg)
             elsewhere[f"section {todo[i].anchor}"] = t_build
             elsewhere["rendering: figures (SVG)"] = elsewhere.get("rendering: figures (SVG)", 0.0) + t_svg
     for i, spec in enumerate(todo):
         if i not in results:  # one process: the figures are rendered when the HTML is
-            results[i] = _build_one(spec, study, say, render=worker is not None)
+            results[i] = _build_one(spec, study, say, render=shared)
             own.add(i)
     built = []
     for i, spec in enumerate(todo):
@@ -488,30 +507,153 @@ def _build_sections(todo: list[ReportSection], study: DesignStudy, timings: dict
     return built
 
 
-def _section_worker(todo: list[ReportSection], study: DesignStudy, counter: Any, send: Any,
-                    say: Callable[[str], None]) -> None:
-    """The second process of :func:`_build_sections`: build the sections it claims, send them back."""
-    import os  # noqa: PLC0415
+class _Partner:
+    """The second process of :func:`build_report`, started (spawned) at the start of the run.
+
+    It loads the same inputs and computes the cases ``cases`` (the second) while this process
+    computes the first; each process then sends the other the cases it computed, so that both
+    hold the whole study, and the two build the sections (:func:`_build_sections`). Spawned,
+    not forked: it shares no state (threads, locks, open solvers) with this process, which by
+    then runs CasADi's and the refinement's threads. Every case and section is computed the
+    same way in either process (the tests and the report's text hold the numbers the same).
+    A case or a section the partner could not compute or send is computed here, so that
+    errors are raised here as before.
+    """
+
+    def __init__(self, inputs: dict[str, Any], cases: tuple[int, ...], todo: list[ReportSection], *,
+                 show: bool, started: float) -> None:
+        import multiprocessing  # noqa: PLC0415
+
+        ctx = multiprocessing.get_context("spawn")
+        self.cases = tuple(cases)
+        self.counter = ctx.Value("i", 0)
+        self.timings: dict[str, float] = {}
+        """The partner's stages [s] (the report's :attr:`Provenance.elsewhere`)."""
+        self.building = False
+        """Whether the partner builds sections (it holds the whole study)."""
+        self._finished = False
+        self._conn, child = ctx.Pipe()
+        self._process = ctx.Process(target=_partner_main, args=(child, self.counter, inputs, self.cases, todo,
+                                                                 show, started), daemon=True)
+        self._process.start()
+        child.close()
+
+    def _receive(self) -> Any:
+        try:
+            return self._conn.recv()
+        except (EOFError, OSError):  # the partner died: what it had to do is done here
+            return None
+
+    def complete(self, study: DesignStudy, progress: Callable[[str], None] | None) -> DesignStudy:
+        """``study`` (the first case's) with the partner's cases, which it waits for; sends it ours.
+
+        Parameters
+        ----------
+        study : DesignStudy
+            The study of the cases computed here.
+        progress : callable or None
+            Progress printer (for a case computed here after all).
+
+        Returns
+        -------
+        DesignStudy
+            The same inputs with every case, in :data:`CASES` order.
+        """
+        import dataclasses  # noqa: PLC0415
+
+        from .casestudy import CaseStudy  # noqa: PLC0415
+
+        t0 = time.perf_counter()
+        message = self._receive()
+        study.timings["waiting for the second process (case " + ", ".join(map(str, self.cases)) + ")"] = (
+            time.perf_counter() - t0)
+        got: dict[int, Any] = {}
+        if message is not None:
+            got, stages = message
+            self.timings.update(stages)
+        for c in self.cases:
+            if c not in got:  # computed here (and its error, if any, raised here)
+                got[c] = CaseStudy.compute(c, model=study.model, gains=study.gains, plant=study.plant,
+                                           engine=study.engine, settings=study.settings, progress=progress,
+                                           timings=study.timings)
+        mine = dict(study.cases)
+        whole = dataclasses.replace(study, cases={c: mine[c] if c in mine else got[c] for c in CASES})
+        if message is not None:
+            try:
+                self._conn.send(mine)
+                self.building = True
+            except (OSError, ValueError):
+                self.building = False
+        return whole
+
+    def sections(self) -> dict[int, tuple[Section, list[str], float, float]]:
+        """The sections the partner built, once it is done (none if it died).
+
+        Returns
+        -------
+        dict
+            Index in the sections to build to (section, SVGs, build seconds, SVG seconds).
+        """
+        message = self._receive()
+        self.building = False  # done: it exits
+        self._finished = True
+        if message is None:
+            return {}
+        done, stages = message
+        self.timings.update(stages)
+        return done  # type: ignore[no-any-return]
+
+    def close(self) -> None:
+        """Wait for the partner to exit; end it at once if it is still at work (the report failed)."""
+        self._conn.close()
+        self._process.join(timeout=5.0 if self._finished else 0.0)
+        if self._process.is_alive():
+            self._process.terminate()
+            self._process.join()
+
+
+def _partner_main(conn: Any, counter: Any, inputs: dict[str, Any], cases: tuple[int, ...],
+                  todo: list[ReportSection], show: bool, started: float) -> None:
+    """The partner process (:class:`_Partner`): compute ``cases``, receive the others, build sections."""
+    import dataclasses  # noqa: PLC0415
     import pickle  # noqa: PLC0415
 
-    done: dict[int, tuple[Section, list[str], float, float]] = {}
+    t0 = time.perf_counter()
+    printer = terminal_progress(start=started) if show else None
+    say = (lambda msg: printer("(second process) " + msg)) if printer is not None else (lambda msg: None)
+    stages: dict[str, float] = {"second process: start-up": t0 - started}
     try:
-        while (i := _claim(counter, len(todo))) is not None:
+        try:
+            study = DesignStudy.compute(progress=say, cases=cases, show_progress=False, **inputs)
+        except Exception:  # noqa: BLE001 - computed again by the first process, which raises it
+            conn.send(({}, stages))
+            return
+        stages.update(study.timings)
+        conn.send((dict(study.cases), stages))
+        try:
+            theirs = conn.recv()
+        except (EOFError, OSError):
+            return
+        whole = dataclasses.replace(study, cases={c: study.cases[c] if c in study.cases else theirs[c]
+                                                  for c in CASES}, timings={})
+        done: dict[int, tuple[Section, list[str], float, float]] = {}
+        units = _units(todo)
+        while (u := _claim(counter, len(units))) is not None:
             try:
-                section, svgs, t_build, t_svg = _build_one(todo[i], study, say)
+                for i in units[u]:
+                    section, svgs, t_build, t_svg = _build_one(todo[i], whole, say)
+                    section.blocks = [Figure(_RenderedElsewhere(), b.caption, b.wide) if isinstance(b, Figure)
+                                      else b for b in section.blocks]
+                    try:
+                        pickle.dumps(section)
+                    except Exception:  # noqa: BLE001 - not transferable: the first process builds it again
+                        continue
+                    done[i] = (section, svgs, t_build, t_svg)
             except Exception:  # noqa: BLE001 - rebuilt by the first process, which raises it
                 break
-            section.blocks = [Figure(_RenderedElsewhere(), b.caption, b.wide) if isinstance(b, Figure) else b
-                              for b in section.blocks]
-            try:
-                pickle.dumps(section)
-            except Exception:  # noqa: BLE001 - not transferable: the first process builds it again
-                continue
-            done[i] = (section, svgs, t_build, t_svg)
-        send.send(done)
+        conn.send((done, {}))
     finally:
-        send.close()
-        os._exit(0)  # no clean-up of the parent's state (atexit, temporary directories) here
+        conn.close()
 
 
 # ---------------------------------------------------------------------------- sections

@@ -323,3 +323,90 @@ def test_sample_counts_are_written_as_powers() -> None:
 
     assert [count_text(n) for n in (1, 16, 1000, 10**4, 10**6, 1024, 8192, 5000)] == [
         "1", "16", "10^3", "10^4", "10^6", "2^10", "2^13", "5000"]
+
+
+def _visible_text_without_timings(text: str) -> list[str]:
+    """The report's visible text (figures' text included), without what is a time or a date:
+    the timing tables and the note on the second process, the columns headed by a time, the
+    bounds' "(N samples per bound, T s)" headings, ISO dates and the command line."""
+    from html.parser import HTMLParser
+
+    class Cells(HTMLParser):
+        def __init__(self) -> None:
+            super().__init__()
+            self.out: list[str] = []
+            self.skip = 0
+            self.row: list[str] = []
+            self.header: list[str] = []
+            self.timed: set[int] = set()
+            self.cell: list[str] | None = None
+
+        def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+            if tag == "style":
+                self.skip += 1
+            elif tag == "tr":
+                self.row = []
+            elif tag in ("td", "th"):
+                self.cell = []
+
+        def handle_endtag(self, tag: str) -> None:
+            if tag == "style":
+                self.skip -= 1
+            elif tag == "table":
+                self.header, self.timed = [], set()
+            elif tag in ("td", "th") and self.cell is not None:
+                self.row.append(" ".join(self.cell))
+                self.cell = None
+            elif tag == "tr":
+                if not self.header:
+                    self.header = self.row
+                    self.timed = {k for k, h in enumerate(self.row) if h in ("time [s]", "seconds")}
+                self.out.append(" | ".join("T" if k in self.timed and self.row is not self.header else c
+                                           for k, c in enumerate(self.row)))
+
+        def handle_data(self, data: str) -> None:
+            if self.skip or not data.strip():
+                return
+            if self.cell is not None:
+                self.cell.append(data.strip())
+            else:
+                self.out.append(data.strip())
+
+    text = re.sub(r'<p class="table-title">Wall time of each stage.*?</table>', "", text, flags=re.S)
+    parser = Cells()
+    parser.feed(text)
+    out = []
+    for line in parser.out:
+        if line.startswith("Meanwhile a second process ran") or line.startswith("Wall time of each stage"):
+            continue
+        line = re.sub(r"\d{4}-\d\d-\d\dT[\d:.+]+", "DATE", line)
+        line = re.sub(r"^Generated DATE by .*", "Generated DATE", line)  # the command line
+        out.append(re.sub(r"samples per bound, [\d.]+ s\)", "samples per bound, T s)", line))
+    return out
+
+
+def test_one_process_builds_the_same_report_as_two(quick_report: Path, tmp_path: Path) -> None:
+    """The second process (which computes case 2 and half of the sections) changes no number:
+    the report built in one process has the same visible text, figures' text included, as
+    the fixture's (built by the CLI in two processes on this 2-core machine), except times."""
+    from delta_ctrl.report import build_report
+
+    one = build_report(settings=ReportSettings.quick_settings(), processes=1)
+    write_report(one, tmp_path / "one", ("html",))
+    a = _visible_text_without_timings((quick_report / "report.html").read_text(encoding="utf-8"))
+    b = _visible_text_without_timings((tmp_path / "one" / "report.html").read_text(encoding="utf-8"))
+    assert len(a) > 1000
+    assert a == b
+
+
+def test_sections_sharing_a_result_are_claimed_together() -> None:
+    """The summary and the tuning section read the same re-verified tuned gains: one process
+    builds both (so that they are computed once); every other section is a unit of its own."""
+    from delta_ctrl.report import _units
+
+    todo = [s for s in SECTIONS if s.builder is not None]
+    units = _units(todo)
+    assert sorted(i for u in units for i in u) == list(range(len(todo)))
+    anchors = [[todo[i].anchor for i in u] for u in units]
+    assert ["summary", "tuning"] in anchors
+    assert all(len(u) == 1 for u in anchors if u != ["summary", "tuning"])

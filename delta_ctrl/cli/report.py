@@ -97,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
     if args.ensemble is not None:
         settings = settings.replace(ensemble=args.ensemble)
     formats, note = default_formats(args.format, pdf_problem)
-    progress = terminal_progress()
+    progress = terminal_progress(start=t0)
     report = build_report(args.robot, args.gains, args.plant, mismatch=args.mismatch, settings=settings, progress=progress,
                           command="delta-ctrl " + shlex.join(sys.argv[1:]) if sys.argv[1:] else "delta-ctrl report",
                           started=t0)

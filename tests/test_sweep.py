@@ -110,6 +110,44 @@ def test_local_workers_and_a_dask_cluster_give_identical_results(small_file: Pat
     assert a == b
 
 
+def _task_and_process(k: int) -> tuple[int, int]:
+    """A task for :func:`_local_workers`: its number and the process that ran it. The
+    sweep's own process is made slow (50 ms a task), the spawned one fast, so that the
+    spawned one has tasks left to take once it has started."""
+    import multiprocessing
+
+    time.sleep(0.05 if multiprocessing.parent_process() is None else 0.001)
+    return k, os.getpid()
+
+
+def test_local_workers_run_each_task_once_this_process_taking_from_the_back() -> None:
+    """K = 2 local workers are this process and one spawned process: every task runs exactly
+    once; this process runs the last task and a contiguous run of tasks from the back (it
+    takes the last one no spawned process has started), the spawned one those from the front;
+    and the spawned process is gone afterwards (reaped, no orphan)."""
+    from delta_ctrl.sweep.runner import _local_workers
+
+    n = 40
+    got = list(_local_workers(list(range(n)), 2, _task_and_process))
+    assert sorted(k for k, _ in got) == list(range(n))  # each exactly once
+    mine = sorted(k for k, pid in got if pid == os.getpid())
+    theirs = sorted(k for k, pid in got if pid != os.getpid())
+    assert mine[-1] == n - 1 and mine == list(range(mine[0], n))
+    assert theirs == list(range(len(theirs))) and theirs, "the spawned process took the front"
+    (child,) = {pid for k, pid in got if pid != os.getpid()}
+    def alive(pid: int) -> bool:  # a zombie still exists: True until the process is reaped
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        return True
+
+    deadline = time.monotonic() + 60
+    while alive(child) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not alive(child)
+
+
 def test_resume_after_sigkill_completes_every_scenario_exactly_once(small_file: Path, local_run, tmp_path: Path) -> None:
     out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "delta_ctrl.cli", "sweep", "--scenarios", str(small_file), "--n", "6",

@@ -37,7 +37,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     where.add_argument("--scheduler", metavar="ADDRESS", default=None,
                        help="address of an existing Dask scheduler (e.g. tcp://127.0.0.1:8786): chunks are its tasks")
     where.add_argument("--local-workers", metavar="K", type=positive_int, default=None,
-                       help="local worker processes (default: the number of cores)")
+                       help="local processes computing chunks: this one and K-1 spawned (default: the number of cores)")
     p.add_argument("--chunk", metavar="C", type=positive_int, default=None,
                    help="scenarios per chunk (one task, one file); default 25")
     p.add_argument("--out", metavar="DIR", type=Path, default=None,

@@ -22,7 +22,9 @@ the gains, the plant and the encoder offsets.
 Executors (the same driver loop, :func:`run_sweep`, consumes the completed tasks):
 
 - local, one worker: the tasks run in this process;
-- local, K workers: a ``concurrent.futures.ProcessPoolExecutor`` of K processes;
+- local, K workers: this process and a ``concurrent.futures.ProcessPoolExecutor`` of K - 1
+  spawned processes, which take the tasks from the front while this one, which starts at
+  once, takes them from the back (:func:`_local_workers`);
 - ``distributed``: the tasks are submitted to an existing Dask scheduler
   (``distributed.Client(address)``).
 
@@ -369,22 +371,57 @@ def _executor(tasks: Sequence[ChunkTask], workers: int, client: Any = None) -> I
             yield fut.result()
             fut.release()
         return
-    if workers == 1:
+    if workers == 1 or len(tasks) <= 1:
         for t in tasks:
             yield evaluate_chunk(t)
         return
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed as cf_completed
+    yield from _local_workers(tasks, workers, evaluate_chunk)
 
-    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = [pool.submit(evaluate_chunk, t) for t in tasks]
-        try:
-            for fut in cf_completed(futures):
+
+def _local_workers(tasks: Sequence[Any], workers: int, run: Callable[[Any], Any]) -> Iterator[Any]:
+    """``run(task)`` of each of ``tasks``, as they complete, on ``workers`` local processes:
+    this one and ``workers - 1`` spawned ones (``run`` must be importable by name).
+
+    The spawned processes take the tasks in order from the front (a
+    ``ProcessPoolExecutor``); this process takes them from the back, by cancelling the last
+    task no spawned process has started (:meth:`concurrent.futures.Future.cancel` fails for a
+    started one, so no task runs twice). This process has imported everything and starts at
+    once, while a spawned one first starts an interpreter, imports casadi and builds the
+    closed loop (about a second): no core waits for it, and the two ends meet at the end,
+    wherever each side's speed puts the meeting point. Once every task has been taken the
+    pool is shut down without waiting, so a spawned process exits (a few tenths of a second)
+    while this one computes its last chunk, and the sweep returns with the last result; the
+    pool's own thread reaps the process (and the interpreter's exit waits for that thread).
+    """
+    import multiprocessing
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    pool = ProcessPoolExecutor(workers - 1, mp_context=multiprocessing.get_context("spawn"))
+    futures = []
+    try:
+        # the last task is this process's: it starts on it before the pool has started anything
+        futures = [pool.submit(run, t) for t in tasks[:-1]]
+        yield run(tasks[-1])
+        pending = set(futures)
+        back = len(futures) - 1  # the next task this process tries to take
+        while pending:
+            for fut in [f for f in pending if f.done()]:
+                pending.discard(fut)
                 yield fut.result()
-        except BaseException:
-            for f in futures:
-                f.cancel()
-            raise
+            if back >= 0 and futures[back].cancel():
+                pending.discard(futures[back])
+                yield run(tasks[back])
+                back -= 1
+                continue
+            if back >= 0:  # the pool has started it, hence every earlier one: nothing left to take
+                back = -1
+                pool.shutdown(wait=False)
+            if pending:
+                wait(pending, return_when=FIRST_COMPLETED)
+    except BaseException:
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown(wait=False)
 
 
 def terminal_progress() -> Progress | None:
@@ -432,7 +469,8 @@ def run_sweep(
     chunk : int, optional
         Scenarios per task (default :data:`DEFAULT_CHUNK`).
     workers : int, optional
-        Local worker processes (default 1: in this process); ignored with ``scheduler``.
+        Local processes computing chunks (default 1: this process alone; K > 1: this process
+        and K - 1 spawned ones, :func:`_local_workers`); ignored with ``scheduler``.
     scheduler : str, optional
         Address of an existing Dask scheduler (e.g. ``tcp://127.0.0.1:8786``).
     resume : bool, optional

@@ -77,7 +77,7 @@ from .errors import ConfigError, WorkspaceError
 from .mismatch import Mismatch
 from .model import DeltaModel
 from .params import lumped_masses
-from .numeric import MAP_THREADS, build_library, compile_functions, evaluate_blocks, evaluate_dense, run_solver
+from .numeric import build_library, compile_functions, evaluate_blocks, evaluate_dense, map_threads, run_solver
 from .tables import Cell, Column, Table, count_text
 from .workspace import SpeedBound, Workspace, sobol_chunks
 
@@ -936,7 +936,8 @@ class BoundsEngine:
         (the envelope, a report). Without a C compiler the interpreter is used.
     refine_threads : int, optional
         Threads of the refinement (:meth:`refine_many`: each bound's solves on one of
-        them); default :data:`~delta_ctrl.numeric.MAP_THREADS` (the machine's two cores).
+        them); default :func:`~delta_ctrl.numeric.map_threads` (the machine's two cores,
+        unless limited by :func:`~delta_ctrl.numeric.thread_limit`).
         The results do not depend on it.
     """
 
@@ -944,7 +945,7 @@ class BoundsEngine:
                  mismatch: Mismatch | None = None, *, compiled_refinement: bool = False,
                  refine_threads: int | None = None) -> None:
         self.model = model
-        self.refine_threads = MAP_THREADS if refine_threads is None else max(1, int(refine_threads))
+        self.refine_threads = map_threads() if refine_threads is None else max(1, int(refine_threads))
         self.compiled_refinement = bool(compiled_refinement)
         self.workspace = workspace if workspace is not None else Workspace.default()
         self.mismatch = mismatch if mismatch is not None else Mismatch.default()
@@ -989,7 +990,7 @@ class BoundsEngine:
         """The disturbance function mapped over n points (cached; threads from 4096 points)."""
         fn = self._d_mapped.get(n)
         if fn is None:
-            threads = MAP_THREADS if n >= 4096 else 1
+            threads = map_threads() if n >= 4096 else 1
             fn = self._d_mapped[n] = self._d_fun.map(n, "thread", threads) if threads > 1 else self._d_fun.map(n)
         return fn
 

@@ -49,7 +49,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .config import as_array
 from .errors import ConfigError, WorkspaceError
-from .numeric import MAP_THREADS, compile_functions, evaluate_blocks, evaluate_dense, jit_enabled
+from .numeric import compile_functions, evaluate_blocks, evaluate_dense, jit_enabled, map_threads
 from .params import INERTIAL_PARAMETERS, DeltaParams
 
 __all__ = ["DeltaModel", "ModelFunctions", "ARM_AZIMUTHS", "HOME_POSITION"]
@@ -687,7 +687,7 @@ class DeltaModel:
         fn = self._mapped.get(key)
         if fn is None:
             parallel = "thread" if n >= _THREAD_MIN_POINTS else "serial"
-            fn = self._compiled(key[0]).map(int(n), parallel, MAP_THREADS)
+            fn = self._compiled(key[0]).map(int(n), parallel, map_threads())
             self._mapped[key] = fn
         return fn
 

@@ -6,6 +6,7 @@ function, so the batched paths hand CasADi raw numpy buffers instead.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import hashlib
 import os
@@ -17,7 +18,7 @@ import threading
 import warnings
 import weakref
 from collections import OrderedDict
-from collections.abc import Callable, Hashable, Mapping
+from collections.abc import Callable, Hashable, Iterator, Mapping
 from pathlib import Path
 from typing import Any, Generic, TypeVar
 
@@ -25,7 +26,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["MAP_THREADS", "BoundedCache", "evaluate_dense", "evaluate_blocks", "compile_functions", "compile_c",
+__all__ = ["MAP_THREADS", "map_threads", "thread_limit", "BoundedCache", "evaluate_dense", "evaluate_blocks", "compile_functions", "compile_c",
            "build_library", "cache_dir", "compiler", "jit_enabled", "run_solver"]
 
 
@@ -33,6 +34,48 @@ __all__ = ["MAP_THREADS", "BoundedCache", "evaluate_dense", "evaluate_blocks", "
 #: fewer on a smaller CPU. The one definition the model, the bounds, the time laws and
 #: the simulator use.
 MAP_THREADS: int = max(1, min(2, os.cpu_count() or 1))
+
+_THREAD_LIMITS: list[int] = []
+
+
+def map_threads() -> int:
+    """Threads for the mapped evaluations, the refinement and ``run_many`` built now.
+
+    :data:`MAP_THREADS`, or fewer inside :func:`thread_limit`. Read when a model's mapped
+    function, a bounds engine or a simulator is built: they keep it.
+
+    Returns
+    -------
+    int
+        At least 1.
+    """
+    return max(1, min([MAP_THREADS, *_THREAD_LIMITS]))
+
+
+@contextlib.contextmanager
+def thread_limit(n: int) -> Iterator[None]:
+    """Build models' mapped functions, bounds engines and simulators with at most ``n`` threads.
+
+    For a process that shares the machine with another busy one (the report's two
+    processes, each on one core): two threads each on two cores wait on each other's
+    barriers. Issue 16 measured the report at 25.8 s with one thread per process against
+    29.8 s with two. The results do not depend on the number of threads.
+
+    Parameters
+    ----------
+    n : int
+        The most threads, >= 1.
+
+    Yields
+    ------
+    None
+        Inside the block :func:`map_threads` is at most ``n``.
+    """
+    _THREAD_LIMITS.append(max(1, int(n)))
+    try:
+        yield
+    finally:
+        _THREAD_LIMITS.pop()
 
 K = TypeVar("K", bound=Hashable)
 V = TypeVar("V")

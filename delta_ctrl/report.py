@@ -34,6 +34,7 @@ robot, not the paper's.
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import hashlib
 import html
@@ -53,6 +54,7 @@ from .casestudy import CASES, DesignStudy, StudySettings
 from .controllers import CONTROL_LAWS, LAW_TITLES
 from .errors import ConfigError
 from .fileio import atomic_directory, atomic_write, check_directory_target
+from .numeric import thread_limit
 from .params import LUMPED, PAPER_ROBOT_FILE, SYMBOLS, DeltaParams
 from .paths import paper_path
 from .tables import Block, Bullets, Cell, Column, Figure, Heading, Paragraph, Section, Table
@@ -351,9 +353,10 @@ def build_report(
         ``time.perf_counter()`` at the start of the wall time the timing table adds up to
         (default: now).
     processes : int, optional
-        Processes that build the sections and render their figures: 2 (default where the
-        machine has two cores and can fork) shares them between this process and a forked
-        one; 1 builds them here, one after the other. The report is the same.
+        Processes that compute the report: 2 (default where the machine has two cores): a
+        second process, spawned at the start, computes case 2 while this one computes case 1,
+        and the two share the sections and their figures (one thread each); 1 computes
+        everything here, one after the other. The report is the same.
 
     Returns
     -------
@@ -374,20 +377,23 @@ def build_report(
     n = processes if processes is not None else _default_processes()
     partner = (_Partner(dict(robot=robot, gains=gains, plant=plant, mismatch=mismatch, settings=settings), CASES[1:],
                         todo, show=progress is not None, started=started) if n >= 2 and len(CASES) > 1 else None)
+    # two processes: one thread each (numeric.thread_limit), the other core is the other's
+    threads = thread_limit(1) if partner is not None else contextlib.nullcontext()
     try:
-        study = DesignStudy.compute(robot, gains, plant, mismatch=mismatch, settings=settings, progress=progress,
-                                    cases=CASES if partner is None else CASES[:1])
-        timings = study.timings  # the report's stages follow the study's
-        if partner is not None:
-            study = partner.complete(study, progress)
-        inputs = {role: (str(p), sha256_file(p)) for role, p in study.inputs().items()}
-        prov = Provenance(date=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-                          versions=_versions(), inputs=inputs, settings=study.settings.as_dict(), timings=timings,
-                          command=command, started=started)
-        if partner is not None:
-            prov.elsewhere.update(partner.timings)  # its cases' stages, then its sections'
-        svg: dict[int, str] = {}
-        built = _build_sections(todo, study, timings, prov.elsewhere, svg, say, partner)
+        with threads:
+            study = DesignStudy.compute(robot, gains, plant, mismatch=mismatch, settings=settings, progress=progress,
+                                        cases=CASES if partner is None else CASES[:1])
+            timings = study.timings  # the report's stages follow the study's
+            if partner is not None:
+                study = partner.complete(study, progress)
+            inputs = {role: (str(p), sha256_file(p)) for role, p in study.inputs().items()}
+            prov = Provenance(date=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+                              versions=_versions(), inputs=inputs, settings=study.settings.as_dict(), timings=timings,
+                              command=command, started=started)
+            if partner is not None:
+                prov.elsewhere.update(partner.timings)  # its cases' stages, then its sections'
+            svg: dict[int, str] = {}
+            built = _build_sections(todo, study, timings, prov.elsewhere, svg, say, partner)
     finally:
         if partner is not None:
             partner.close()
@@ -444,9 +450,19 @@ def _claim(counter: Any, n: int) -> int | None:
 _BUILT_TOGETHER: tuple[tuple[str, ...], ...] = (("summary", "tuning"),)
 
 
+#: The sections whose units are claimed first, the longest first, so that the two processes
+#: end together (the last units claimed are the short ones). Seconds on the idle machine with
+#: both processes at work, figures' SVG included (issue 16): summary and tuning 8.5,
+#: sampled-data 3.2, sensitivity 2.6, figures 2.5, robustness 1.5-2.5, rigorous 1.7, the rest
+#: under 0.6 each. Only the order of the work depends on it, not the report.
+_CLAIMED_FIRST: tuple[str, ...] = ("summary", "sampled-data", "sensitivity", "figures", "robustness", "rigorous",
+                                   "trajectories", "lyapunov", "synthesis")
+
+
 def _units(todo: list[ReportSection]) -> list[list[int]]:
-    """The sections ``todo`` (indices) in the units a process claims: one section each,
-    except :data:`_BUILT_TOGETHER`, claimed as one unit where its first section is."""
+    """The sections ``todo`` (indices) in the units a process claims, in the order claimed:
+    one section each, except :data:`_BUILT_TOGETHER`, one unit; :data:`_CLAIMED_FIRST`
+    first, then the others in the report's order."""
     index = {spec.anchor: i for i, spec in enumerate(todo)}
     units: list[list[int]] = []
     placed: set[int] = set()
@@ -457,7 +473,8 @@ def _units(todo: list[ReportSection]) -> list[list[int]]:
         unit = [index[a] for a in group if a in index and index[a] not in placed]
         placed.update(unit)
         units.append(unit)
-    return units
+    rank = {a: k for k, a in enumerate(_CLAIMED_FIRST)}
+    return sorted(units, key=lambda u: min(rank.get(todo[i].anchor, len(rank)) for i in u))
 
 
 def _build_sections(todo: list[ReportSection], study: DesignStudy, timings: dict[str, float],
@@ -512,8 +529,11 @@ class _Partner:
 
     It loads the same inputs and computes the cases ``cases`` (the second) while this process
     computes the first; each process then sends the other the cases it computed, so that both
-    hold the whole study, and the two build the sections (:func:`_build_sections`). Spawned,
-    not forked: it shares no state (threads, locks, open solvers) with this process, which by
+    hold the whole study, and the two build the sections (:func:`_build_sections`). Each
+    process builds its models, bounds engine and simulators with one thread
+    (:func:`~delta_ctrl.numeric.thread_limit`): the other core is the other process's, and
+    with two threads each they waited on each other (the whole report 29.8 s against 25.8 s
+    with one, when measured). Spawned, not forked: it shares no state (threads, locks, open solvers) with this process, which by
     then runs CasADi's and the refinement's threads. Every case and section is computed the
     same way in either process (the tests and the report's text hold the numbers the same).
     A case or a section the partner could not compute or send is computed here, so that
@@ -622,38 +642,40 @@ def _partner_main(conn: Any, counter: Any, inputs: dict[str, Any], cases: tuple[
     printer = terminal_progress(start=started) if show else None
     say = (lambda msg: printer("(second process) " + msg)) if printer is not None else (lambda msg: None)
     stages: dict[str, float] = {"second process: start-up": t0 - started}
-    try:
+    with thread_limit(1):  # one thread: the other core is the first process's
         try:
-            study = DesignStudy.compute(progress=say, cases=cases, show_progress=False, **inputs)
-        except Exception:  # noqa: BLE001 - computed again by the first process, which raises it
-            conn.send(({}, stages))
-            return
-        stages.update(study.timings)
-        conn.send((dict(study.cases), stages))
-        try:
-            theirs = conn.recv()
-        except (EOFError, OSError):
-            return
-        whole = dataclasses.replace(study, cases={c: study.cases[c] if c in study.cases else theirs[c]
-                                                  for c in CASES}, timings={})
-        done: dict[int, tuple[Section, list[str], float, float]] = {}
-        units = _units(todo)
-        while (u := _claim(counter, len(units))) is not None:
             try:
-                for i in units[u]:
-                    section, svgs, t_build, t_svg = _build_one(todo[i], whole, say)
-                    section.blocks = [Figure(_RenderedElsewhere(), b.caption, b.wide) if isinstance(b, Figure)
-                                      else b for b in section.blocks]
-                    try:
-                        pickle.dumps(section)
-                    except Exception:  # noqa: BLE001 - not transferable: the first process builds it again
-                        continue
-                    done[i] = (section, svgs, t_build, t_svg)
-            except Exception:  # noqa: BLE001 - rebuilt by the first process, which raises it
-                break
-        conn.send((done, {}))
-    finally:
-        conn.close()
+                study = DesignStudy.compute(progress=say, cases=cases, show_progress=False, **inputs)
+            except Exception:  # noqa: BLE001 - computed again by the first process, which raises it
+                with contextlib.suppress(OSError):  # (unless it is gone)
+                    conn.send(({}, stages))
+                return
+            stages.update(study.timings)
+            conn.send((dict(study.cases), stages))
+            try:
+                theirs = conn.recv()
+            except (EOFError, OSError):
+                return
+            whole = dataclasses.replace(study, cases={c: study.cases[c] if c in study.cases else theirs[c]
+                                                      for c in CASES}, timings={})
+            done: dict[int, tuple[Section, list[str], float, float]] = {}
+            units = _units(todo)
+            while (u := _claim(counter, len(units))) is not None:
+                try:
+                    for i in units[u]:
+                        section, svgs, t_build, t_svg = _build_one(todo[i], whole, say)
+                        section.blocks = [Figure(_RenderedElsewhere(), b.caption, b.wide) if isinstance(b, Figure)
+                                          else b for b in section.blocks]
+                        try:
+                            pickle.dumps(section)
+                        except Exception:  # noqa: BLE001 - not transferable: the first process builds it again
+                            continue
+                        done[i] = (section, svgs, t_build, t_svg)
+                except Exception:  # noqa: BLE001 - rebuilt by the first process, which raises it
+                    break
+            conn.send((done, {}))
+        finally:
+            conn.close()
 
 
 # ---------------------------------------------------------------------------- sections

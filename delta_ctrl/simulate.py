@@ -74,7 +74,7 @@ from .gains import Gains
 from .fileio import atomic_write
 from .metrics import Metrics, tracking_metrics
 from .model import DeltaModel
-from .numeric import MAP_THREADS, BoundedCache, compile_functions, evaluate_dense
+from .numeric import BoundedCache, compile_functions, evaluate_dense, map_threads
 from .params import INERTIAL_PARAMETERS
 if TYPE_CHECKING:  # pragma: no cover
     from .lyapunov import LyapunovMonitor
@@ -428,10 +428,11 @@ class Simulator:
         self.chunk_functions: dict[int, ca.Function] = dict(zip(CHUNKS, chunks))
         self._many: dict[tuple[int, int, int], ca.Function] = {}
         self._plant_vectors: dict[PlantSpec, NDArray[np.float64]] = {}
-        #: Threads of :meth:`run_many`'s mapped call (:data:`~delta_ctrl.numeric.MAP_THREADS`;
+        #: Threads of :meth:`run_many`'s mapped call (:func:`~delta_ctrl.numeric.map_threads`:
+        #: the machine's two cores, or fewer under :func:`~delta_ctrl.numeric.thread_limit`;
         #: a sweep's worker processes use 1 each, so that K processes use K cores). With more
         #: than one, a batch runs on them or serially, whichever measured faster (:attr:`parallel_mode`).
-        self.threads = MAP_THREADS
+        self.threads = map_threads()
 
     # ------------------------------------------------------------------ building
     def _build(self) -> list[ca.Function]:

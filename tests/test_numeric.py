@@ -24,3 +24,19 @@ def test_blocks_equal_one_map() -> None:
     np.testing.assert_array_equal(blocks, whole)
     g = evaluate_blocks(lambda k: model.functions.gravity.map(k), [Q], 1000)[0]
     np.testing.assert_array_equal(g, evaluate_dense(model.functions.gravity.map(n), [Q])[0])
+
+
+def test_thread_limit_caps_the_threads_of_what_is_built_inside(model) -> None:
+    """Inside thread_limit(1) a bounds engine is built with one refinement thread (the report's
+    two processes, one core each); nested limits take the least; outside, MAP_THREADS again."""
+    from delta_ctrl.bounds import BoundsEngine
+    from delta_ctrl.numeric import MAP_THREADS, map_threads, thread_limit
+
+    assert map_threads() == MAP_THREADS
+    with thread_limit(1):
+        assert map_threads() == 1
+        assert BoundsEngine(model).refine_threads == 1
+        with thread_limit(8):
+            assert map_threads() == 1
+    assert map_threads() == MAP_THREADS
+    assert BoundsEngine(model).refine_threads == MAP_THREADS

@@ -139,6 +139,11 @@ class ModelFunctions:
     (:mod:`delta_ctrl.rigorous`)."""
     gravity_xq: ca.Function
     """G = gravity_xq(q, x): likewise for G."""
+    mass_matrix_xq_theta: ca.Function
+    """M = mass_matrix_xq_theta(q, x, theta): ``mass_matrix_xq`` with the lumped masses theta
+    as an input (linear in theta), as ``mass_matrix_theta``: the certified l_d's true robot."""
+    gravity_xq_theta: ca.Function
+    """G = gravity_xq_theta(q, x, theta): likewise for ``gravity_xq``."""
     coriolis_matrix_xq: ca.Function
     """C = coriolis_matrix_xq(q, x, qd): likewise for C = m_nt J^T Jdot, with
     ``Jdot = A^-1 (Bdot - Adot J)`` from differentiating ``A J = B``."""
@@ -352,6 +357,8 @@ class DeltaModel:
             mass_matrix_xq=fixed("mass_matrix_xq", [q, x], ["q", "x"], M_xq, "M"),
             gravity_xq=fixed("gravity_xq", [q, x], ["q", "x"], G_xq, "G"),
             coriolis_matrix_xq=fixed("coriolis_matrix_xq", [q, x, qd], ["q", "x", "qd"], C_xq, "C"),
+            mass_matrix_xq_theta=parametric["mass_matrix_xq"],
+            gravity_xq_theta=parametric["gravity_xq"],
             conditioning=F(
                 "conditioning", [q], [disc / (lb * lb), kappa_a, kappa_b],
                 ["q"], ["disc", "kappa_A", "kappa_B"],

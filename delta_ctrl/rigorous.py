@@ -53,6 +53,7 @@ largest upper bound of all boxes: an enclosure of the maximum, not an estimate.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 import time
@@ -675,9 +676,23 @@ class RigorousEngine:
             return -ev[:, 0] if which == "min" else ev[:, -1]
         return point
 
-    # ------------------------------------------------------------ K_G
-    def _gravity_upper(self) -> BoxBound:
-        enc = self._two_stage("G_qx", self._expr("G"), 0)
+    # ------------------------------------------------------------ K_G (and the gravity bases of l_d)
+    def _theta_expr(self, name: str, theta: ca.DM) -> Callable[[ca.SX, ca.SX, ca.SX], ca.SX]:
+        """M or G of (q, x) of a robot with the lumped masses ``theta`` (the model's ``*_theta`` Functions)."""
+        f = self.model.functions
+        if self.workspace.space == "cartesian":
+            fn = f.mass_matrix_xq_theta if name == "M" else f.gravity_xq_theta
+            return lambda q, x, e: fn(q, x, theta)
+        fq = f.mass_matrix_theta if name == "M" else f.gravity_theta
+        return lambda q, x, e: fq(q, theta)
+
+    def _gravity_upper(self, theta: Sequence[float] | None = None) -> BoxBound:
+        """``||G(q(u))||`` from above over boxes of u; with ``theta``, G of the lumped masses theta."""
+        if theta is None:
+            enc = self._two_stage("G_qx", self._expr("G"), 0)
+        else:
+            key = "G_qx_theta_" + "_".join(f"{float(t):.17g}" for t in theta).replace(".", "p").replace("-", "m")
+            enc = self._two_stage(key, self._theta_expr("G", ca.DM([float(t) for t in theta])), 0)
 
         def upper(lo: Arr, hi: Arr) -> tuple[Arr, NDArray[np.bool_], Arr]:
             g_lo, g_hi, ok, contrib = enc(lo, hi)
@@ -688,8 +703,12 @@ class RigorousEngine:
 
         return upper
 
-    def _gravity_point(self, U: Arr) -> Arr:
-        return np.linalg.norm(self.model.batch("gravity", self._q_of(U), check=False), axis=1)
+    def _gravity_point(self, U: Arr, theta: Sequence[float] | None = None) -> Arr:
+        Q = self._q_of(U)
+        if theta is None:
+            return np.linalg.norm(self.model.batch("gravity", Q, check=False), axis=1)
+        th = np.tile(np.asarray(theta, dtype=float), (len(Q), 1))
+        return np.linalg.norm(self.model.batch("gravity_theta", Q, th, check=False), axis=1)
 
     # ------------------------------------------------------------ K_c (and mu)
     def _coriolis_basis(self) -> Callable[[Arr, Arr], AffineResult]:
@@ -832,36 +851,224 @@ class RigorousEngine:
         return np.linalg.svd(C, compute_uv=False)[:, 0]
 
     # ------------------------------------------------------------ l_d
-    def disturbance_bound(self, beta1: float, beta2: float, K_c: float, V_m: float) -> tuple[float, str]:
-        """A certified upper bound of l_d from certified bounds of beta1 (lower), beta2 and K_c (upper).
+    def _check_mass_structure(self) -> None:
+        """Check, symbolically, the structure of Codourey's model that the certified l_d uses.
 
-        With the true robot's ``M_t qdd + h_t + w_f = tau`` (``h = C qd + G``,
-        ``w_f = b qd + c + w``) and the nominal's ``M_0 qdd + h_0 + d = tau`` (eq. (2)-(3)),
-        ``d = tau - M_0 qdd - h_0`` at ``qdd = M_t^-1 (tau - h_t - w_f)``, i.e. with
-        ``K = Delta M M_t^-1``::
+        With theta = (m_nt, I_b, m_g) (:data:`~delta_ctrl.params.INERTIAL_PARAMETERS`): M, C and G
+        (the ``*_theta`` Functions the disturbance of the bounds engine is built of, and the
+        velocity-relation forms the enclosures use) are linear in theta (their Jacobian in
+        theta does not depend on theta, and they vanish at theta = 0), ``M(e_2) = 1``,
+        ``M(e_3) = 0``, ``G(e_2) = 0`` and ``C(e_2) = C(e_3) = 0``: so ``M = m_nt S + I_b 1``,
+        ``C = m_nt C_1``, ``G = m_nt G_1 + m_g G_3``. Proved on the SX graphs (CasADi folds the
+        products with the constant 0), not sampled.
 
-            d = K tau + (1 - K)(c + w + b qd) + (Delta G - K G_t) + (Delta C - K C_t) qd.
+        Raises
+        ------
+        ConfigError
+            If the model's Functions do not have that structure.
+        """
+        if self._cache.get("mass_structure"):
+            return
+        f = self.model.functions
+        q, x, qd, th = (ca.SX.sym(n, 3) for n in ("q", "x", "qd", "th"))
+        args = ca.vertcat(q, x, qd)
+        checks = {"M": (f.mass_matrix_theta(q, th), {1: "eye", 2: "zero"}),
+                  "M_xq": (f.mass_matrix_xq_theta(q, x, th), {1: "eye", 2: "zero"}),
+                  "G": (f.gravity_theta(q, th), {1: "zero"}),
+                  "G_xq": (f.gravity_xq_theta(q, x, th), {1: "zero"}),
+                  "C": (f.coriolis_matrix_theta(q, qd, th), {1: "zero", 2: "zero"})}
+        for name, (e, fixed) in checks.items():
+            linear = (not ca.depends_on(ca.jacobian(ca.vec(e), th), th)
+                      and ca.substitute(ca.vec(e), th, ca.DM.zeros(3)).is_zero())
+            ok = linear
+            for k, want in fixed.items():
+                ek = ca.DM.zeros(3)
+                ek[k] = 1.0
+                s = ca.substitute(e, th, ek)
+                if ca.depends_on(s, args):
+                    ok = False
+                    continue
+                v = np.array(ca.evalf(s))
+                ok &= bool(np.array_equal(v, np.eye(3)) if want == "eye" else not v.any())
+            if not ok:
+                raise ConfigError(f"no certified l_d: the model's {name} is not of the form of Codourey's model "
+                                  "(linear in the lumped masses, M = m_nt S + I_b 1, C = m_nt C_1, G = m_nt G_1 + m_g G_3)")
+        self._cache["mass_structure"] = True
 
-        Codourey's model has ``M = I_b 1 + m_nt S`` (``S = J^T J``), ``C = m_nt J^T Jdot`` and
-        ``G = m_g g_a(q) + m_nt g J_3^T`` with ``g_a = -g L_A (cos q_i)``, all linear in the lumped
-        masses (m_nt, I_b, m_g). So ``K = phi(S)``, ``phi(lam) = (dI + dm lam) / (I_t + m_t lam)``:
-        ``|K|_2 = max |phi(lam_i)|`` over the eigenvalues of S, which lie in
-        ``[(beta1 - I_b) / m_nt, (beta2 - I_b) / m_nt]``; phi is monotone in lam (a Moebius map
-        with its pole at a negative lam) and increasing in dI and in dm (for lam >= 0), so
-        ``phi_max`` is the largest |phi| at the two ends of that range and the two extreme
-        corners of the lumped-mass box (each lumped mass is increasing in every mismatch
-        parameter). Then, with ``|tau| <= sqrt(3) tau_max``, ``|c| <= sqrt(3) f_c``,
-        ``|w| <= W``, ``|qd| <= V_m``, ``|J_3| <= |J| <= sqrt(lam_max)``,
-        ``|C(q, qd) qd| <= K_c V_m^2`` and ``C_t = (m_t / m_nt) C``::
+    def _torque_functions(self, dlum: Arr) -> tuple[MeanValueAffine, ca.Function]:
+        """Phi(u) = Delta M M_t^-1 for the lumped masses ``theta_0 + dlum`` (second-order form and point Function).
 
-            l_d <= phi_max sqrt(3) tau_max + (1 + phi_max)(sqrt(3) f_c + W + b V_m)
-                   + |dm_g| g L_A sqrt(3) + |dm| g sqrt(lam_max)
-                   + phi_max (m_g,t g L_A sqrt(3) + m_t g sqrt(lam_max))
-                   + (|dm| + phi_max m_t) / m_nt K_c V_m^2
+        ``M_t = M(theta_0) + M(dlum)`` and ``Delta M = M(dlum)`` (M is linear in theta), so the
+        enclosure is that of the stated lumped masses in real arithmetic (no rounded sum).
+        """
+        key = "Phi_u_" + "_".join(f"{float(t):.17g}" for t in dlum).replace(".", "p").replace("-", "m").replace("+", "")
+        if key not in self._cache:
+            _, _, u, q = self.domain()
+            x = self.points_expr(u)
+            dM = self._theta_expr("M", ca.DM(dlum))(q, x, None)
+            Mt = self._theta_expr("M", ca.DM(self.model.params.inertial_vector()))(q, x, None) + dM
+            fn = ca.Function(key, [u], [ca.cse(ca.vec(ca.solve(Mt, dM.T).T))])
+            self._cache[key] = (MeanValueAffine(fn), fn)
+        return self._cache[key]
 
-        (the largest |dm|, |dm_g|, m_t, m_g,t over the box), raised by a relative 1e-12 for
-        rounding. The triangle inequality between the terms is the price of this form: it is
-        not within 2 % of the sampled l_d (see the note of :func:`rigorous_bounds`).
+    def _torque_upper(self, dlum: Arr) -> BoxBound:
+        """``max_v ||Phi(q(u)) tau_v||`` over the torque vertices, from above, over boxes of u.
+
+        Phi in the second-order form ``Phi_0 + sum_j L_j eps_j + R``, ``|R| <= E`` entrywise:
+        ``||Phi tau|| <= ||(Phi_0 + sum_j L_j eps_j) tau|| + ||E |tau| ||``; the first term is
+        convex in eps, so its maximum over the cube is at one of its eight vertices. The
+        floating-point evaluation of the vertex products is covered by ``8 eps`` of their
+        magnitudes. Only four vertices of the torque box are needed (``||Phi (-tau)|| = ||Phi tau||``).
+        """
+        mva, _ = self._torque_functions(dlum)
+        tl = self.model.params.torque_limit
+        tv = tl * np.array([[1.0, 1.0, 1.0], [1.0, 1.0, -1.0], [1.0, -1.0, 1.0], [-1.0, 1.0, 1.0]])
+        ev = np.array([[sa, sb, sc] for sa in (-1.0, 1.0) for sb in (-1.0, 1.0) for sc in (-1.0, 1.0)])
+
+        def upper(lo: Arr, hi: Arr) -> tuple[Arr, NDArray[np.bool_], Arr]:
+            n = len(lo)
+            res = mva(lo, hi)
+            ok = res.valid & np.all(np.isfinite(res.e), axis=1) & np.all(np.isfinite(res.C), axis=(1, 2))
+            ub = np.full(n, np.inf)
+            contrib = (hi - lo) * 1e300
+            if not ok.any():
+                return ub, ok, contrib
+            m = int(ok.sum())
+            P0 = res.c[ok].reshape(m, 3, 3).swapaxes(1, 2)
+            L = res.C[ok].reshape(m, 3, 3, 3).swapaxes(1, 2)  # (N, row, col, j)
+            E = res.e[ok].reshape(m, 3, 3).swapaxes(1, 2)
+            Pv = P0[:, None] + np.einsum("nijk,ek->neij", L, ev)  # (N, 8, 3, 3)
+            y = np.einsum("neij,vj->nevi", Pv, tv)  # (N, 8, 4, 3)
+            mag = np.abs(P0) + np.abs(L).sum(axis=3)
+            err = np.einsum("nij,vj->nvi", E + 8 * _EPS * mag, np.abs(tv))
+            err = np.nextafter(np.sqrt((err * err).sum(axis=2)) * (1.0 + 4 * _EPS), np.inf)  # (N, 4)
+            val = np.sqrt((y * y).sum(axis=3)) * (1.0 + 4 * _EPS) + err[:, None, :]
+            ub[ok] = np.nextafter(val.max(axis=(1, 2)), np.inf)
+            contrib[ok] = res.e_parts[ok].sum(axis=1) + 1e-3 * np.abs(L).sum(axis=(1, 2))
+            return ub, ok, contrib
+
+        return upper
+
+    def _torque_point(self, dlum: Arr) -> Callable[[Arr], Arr]:
+        _, fn = self._torque_functions(dlum)
+        tl = self.model.params.torque_limit
+        tv = tl * np.array([[1.0, 1.0, 1.0], [1.0, 1.0, -1.0], [1.0, -1.0, 1.0], [-1.0, 1.0, 1.0]])
+
+        def point(U: Arr) -> Arr:
+            P = np.array(fn.map(len(U))(U[:, :3].T)).T.reshape(len(U), 3, 3).swapaxes(1, 2)
+            return np.linalg.norm(np.einsum("nij,vj->nvi", P, tv), axis=2).max(axis=1)
+
+        return point
+
+    def points_expr(self, u: ca.SX) -> ca.SX:
+        """The workspace point (x or q) of the coordinates u as an expression (see :meth:`points`).
+
+        Parameters
+        ----------
+        u : casadi.SX
+            The coordinates (3,).
+
+        Returns
+        -------
+        casadi.SX
+            x [m] in a Cartesian workspace (polar coordinates on the cylinder), else u itself.
+        """
+        if isinstance(self.workspace.region, CylinderRegion):
+            return ca.vertcat(u[0] * ca.cos(u[1]), u[0] * ca.sin(u[1]), u[2])
+        return u
+
+    @staticmethod
+    def _phi_expr(lam: ca.SX | float, mt: ca.SX, It: ca.SX, m0: float, I0: float) -> ca.SX:
+        """phi(lam) = 1 - (I_0 + m_0 lam) / (I_t + m_t lam): the eigenvalue of Delta M M_t^-1 for the eigenvalue lam of S."""
+        return 1.0 - (I0 + m0 * lam) / (It + mt * lam)
+
+    def _dominant_corner(self, lam_lo: float, lam_hi: float, d_lo: Arr, d_hi: Arr) -> str | None:
+        """``"lo"`` if ``|phi(lam, lo)| >= |phi(lam, hi)|`` on [lam_lo, lam_hi] (interval arithmetic on 256
+        sub-intervals), ``"hi"`` if the reverse holds, else None; the corners are the lumped masses
+        ``theta_0 + d_lo`` and ``theta_0 + d_hi``."""
+        m0, I0, _ = self.model.params.inertial_vector()
+        lam = ca.SX.sym("lam")
+        dlo, dhi = ca.SX.sym("dlo", 2), ca.SX.sym("dhi", 2)
+
+        def phi(d: ca.SX) -> ca.SX:  # phi = dm / m_t - (kappa / m_t) / (I_t + m_t lam): lam once (no dependency)
+            mt, It = m0 + d[0], I0 + d[1]
+            return d[0] / mt - ((mt * I0 - m0 * It) / mt) / (It + mt * lam)
+
+        diff = ca.fabs(phi(dlo)) - ca.fabs(phi(dhi))
+        fn = IntervalFunction(ca.Function("phi_dominance", [lam, dlo, dhi], [diff]))
+        edges = np.linspace(lam_lo, lam_hi, 257)
+        edges[0], edges[-1] = lam_lo, lam_hi
+        k = len(edges) - 1
+        a, b = np.tile(d_lo[:2], (k, 1)), np.tile(d_hi[:2], (k, 1))
+        res = fn([edges[:-1, None], a, b], [edges[1:, None], a, b], strict=False)
+        if not res.valid.all():
+            return None
+        if np.all(res.lo[0] >= 0):
+            return "lo"
+        if np.all(res.hi[0] <= 0):
+            return "hi"
+        return None
+
+    def _norm_max(self, name: str, upper: BoxBound, point: Callable[[Arr], Arr], tol: float, max_boxes: int,
+                  show_progress: bool) -> BranchResult:
+        """A branch-and-bound of a norm over the workspace coordinates (with the symmetry slack)."""
+        lo, hi, _, _ = self.domain()
+        prog = _progress(show_progress, name)
+        res = branch_and_bound(upper, point, lo, hi, tol=tol, max_boxes=max_boxes, progress=prog)
+        if prog is not None:
+            sys.stderr.write("\r" + " " * 70 + "\r")
+        if self.symmetry:
+            res = dataclasses.replace(res, certified=res.certified + _SYMMETRY_SLACK * abs(res.certified))
+        return res
+
+    def disturbance_bound(self, beta1: float, beta2: float, K_c: float, V_m: float, *, sampled: Bound | None = None,
+                          tol: float = DEFAULT_TOLERANCE, max_boxes: int = DEFAULT_MAX_BOXES,
+                          show_progress: bool = False) -> RigorousBound:
+        """Certified upper bound of l_d = max ||d|| (eq. (3), (8)), from certified beta1 (lower), beta2 and K_c (upper).
+
+        **The identity.** The true robot ``M_t qdd + C_t qd + G_t + w_f = tau`` (``w_f = b qd + c + w``)
+        and the nominal one ``M_0 qdd + C_0 qd + G_0 + d = tau`` give ``d = tau - M_0 qdd - C_0 qd - G_0``
+        at ``qdd = M_t^-1 (tau - C_t qd - G_t - w_f)``. In Codourey's model (checked on the
+        SX graphs, :meth:`_check_mass_structure`) ``M = m_nt S + I_b 1``, ``C = m_nt C_1``,
+        ``G = m_nt G_1 + m_g G_3``. With ``Phi = Delta M M_t^-1 = phi(S)``, ``phi(lam) = 1 - (I_0 +
+        m_0 lam) / (I_t + m_t lam)`` (Delta M and M_t are functions of the one matrix S, so they
+        commute) and ``kappa = m_t I_0 - m_0 I_t``::
+
+            d = Phi tau + (1 - Phi) w_f + kappa M_t^-1 (G_1 + C_1 qd) + (Delta m_g - m_g,t Phi) G_3,
+
+        since ``Delta m - m_t phi(S) = kappa M_t^-1``: the gravity and Coriolis mismatches largely
+        cancel (kappa vanishes when the masses are all off by the same factor), which the
+        term-by-term bound of the previous version lost.
+
+        **The bound.** The eigenvalues of S lie in ``[lam_lo, lam_hi] = [(beta1 - I_0) / m_0,
+        (beta2 - I_0) / m_0]`` (rounded outwards) on the whole workspace, ``phi`` is monotone in
+        lam (a Moebius map, derivative ``kappa / (I_t + m_t lam)^2``) and increasing in I_t and m_t.
+        By the triangle inequality::
+
+            ||d|| <= ||Phi tau|| + ||1 - Phi|| W_f + |kappa| / (I_t + m_t lam_lo) (K_1 + K_c V_m^2 / m_0)
+                     + K_3 max_lam |Delta m_g - m_g,t phi(lam)|
+
+        with ``W_f = b V_m + sqrt(3) f_c + W`` (``||c|| <= sqrt(3) f_c``, ``||w|| <= W``),
+        ``||1 - Phi|| = max_lam |1 - phi(lam)|`` (at the ends of the range), ``||C_1 qd|| <=
+        K_c V_m^2 / m_0`` (``C_0 = m_0 C_1``), ``||M_t^-1|| <= 1 / (I_t + m_t lam_lo)`` and
+        ``K_1 >= max ||G_1||``, ``K_3 >= max ||G_3||`` over the workspace, each certified by its own
+        branch-and-bound (the interval G of the unit lumped masses, as K_G). The torque term:
+        ``||Phi tau|| <= T sqrt(3) max_lam |phi(lam)|`` always, and, sharper, ``<= A`` with
+        ``A = max over the workspace and the torque vertices of ||phi_c(S) tau_v||``, where
+        ``phi_c`` is phi at the corner c (lowest or highest I_t and m_t of the mass box) whose
+        ``|phi_c(lam)|`` dominates the other corner's on the whole eigenvalue range (checked
+        in interval arithmetic): phi at any masses lies between the two corners' for each
+        eigenvalue, so ``||phi(S) tau||^2 = sum_i phi(lam_i)^2 (e_i . tau)^2 <= ||phi_c(S) tau||^2``;
+        the maximum over the torque box is at a vertex (convexity). A is enclosed by a
+        branch-and-bound over the workspace (second-order form of phi_c(S(q(u))), tolerance
+        tol / 10). The right side, a function of the lumped masses alone, is then maximised
+        over the box of the true link masses (the lumped masses are linear in them) by an
+        interval branch-and-bound (tolerance tol / 20), raised by a relative 1e-12 for the
+        rounded constants of the model.
+
+        The best point value is the larger of the sampled one and ``||d||`` (the engine's own
+        d) at the maximiser of A, with the dominant corner's link masses, the torque vertex
+        found, the Coulomb vertex, w_ext and qd (``+-V_m``) along the direction of ``Phi tau``.
 
         Parameters
         ----------
@@ -869,59 +1076,159 @@ class RigorousEngine:
             Certified lower bound of beta1, upper bounds of beta2 and K_c.
         V_m : float
             The joint speed bound [rad/s].
+        sampled : Bound, optional
+            The sampled l_d (the initial best point value).
+        tol : float
+            The gap to reach (default 2 %).
+        max_boxes : int
+            Box budget of each of the branch-and-bounds.
+        show_progress : bool
+            Progress on stderr.
 
         Returns
         -------
-        bound : float
-            The certified upper bound of l_d [N m].
-        terms : str
-            The terms, for the method line.
+        RigorousBound
+            The best point value, the certified bound, boxes and time of all the searches, and
+            the terms in its method line.
 
         Raises
         ------
         ConfigError
-            For a mismatch with an acceleration bound (not the torque-limited form), or bounds
-            of beta1, beta2 that give no range of the eigenvalues of J^T J.
+            For a mismatch with an acceleration bound (not the torque-limited form), a model
+            without Codourey's structure, or bounds of beta1, beta2 that give no range of the
+            eigenvalues of S.
         """
         from .params import lumped_masses  # noqa: PLC0415
 
+        t0 = time.perf_counter()
         eng = self.engine
         if not eng.torque_mode:
             raise ConfigError("the certified l_d covers the torque-limited mismatch (no acceleration_bound) only")
-        mm = eng.mismatch
-        par = self.model.params
+        self._check_mass_structure()
+        mm, par = eng.mismatch, self.model.params
         m0, I0, g0 = par.inertial_vector()
-        ends = []
-        for box in eng._box:
-            b = dict(zip(mm.parameter_names, box))
-            ends.append(np.array(lumped_masses(b["plate_mass"], b["payload_mass"], b["upper_arm_mass"],
-                                               b["forearm_mass"], b["elbow_mass"], b["motor_inertia"],
-                                               upper_arm_length=par.upper_arm_length, gear_ratio=par.gear_ratio,
-                                               share=par.forearm_elbow_share)))
-        lam_lo = max((beta1 - I0) / m0, 0.0)
-        lam_hi = (beta2 - I0) / m0
+        lam_lo = max(float(np.nextafter(np.nextafter(beta1 - I0, -np.inf) / m0, -np.inf)), 0.0)
+        lam_hi = float(np.nextafter(np.nextafter(beta2 - I0, np.inf) / m0, np.inf))
         if not (math.isfinite(lam_hi) and lam_hi >= lam_lo):
-            raise ConfigError(f"no certified l_d: beta2 = {beta2!r} gives no range of J^T J")
-
-        def phi(lam: float, th: Arr) -> float:
-            return ((th[1] - I0) + (th[0] - m0) * lam) / (th[1] + th[0] * lam)
-
-        phi_max = max(abs(phi(lam, th)) for lam in (lam_lo, lam_hi) for th in ends)
-        dm = max(abs(th[0] - m0) for th in ends)
-        dmg = max(abs(th[2] - g0) for th in ends)
-        mt, mgt = max(th[0] for th in ends), max(th[2] for th in ends)
-        g, la, tl = par.gravity, par.upper_arm_length, par.torque_limit
-        fc, W, b = float(mm.coulomb_friction), float(mm.disturbance_bound), float(mm.viscous_friction)
-        r3 = math.sqrt(3.0)
-        ga, gn = g * la * r3, g * math.sqrt(lam_hi)
+            raise ConfigError(f"no certified l_d: beta2 = {beta2!r} gives no range of the eigenvalues of S")
+        # the link masses (the mismatch's box; fixed ones held) and their lumped masses, rigorously
+        t_lo, t_hi = (np.asarray(a, dtype=float) for a in eng._box)
+        act = np.flatnonzero(t_hi > t_lo)
+        th = ca.SX.sym("theta", len(act))
+        full = [ca.DM(t_lo[i]) for i in range(len(t_lo))]
+        for k, i in enumerate(act):
+            full[i] = th[k]
+        raw = dict(zip(mm.parameter_names, full))
+        mt, It, mgt = lumped_masses(raw["plate_mass"], raw["payload_mass"], raw["upper_arm_mass"], raw["forearm_mass"],
+                                    raw["elbow_mass"], raw["motor_inertia"], upper_arm_length=par.upper_arm_length,
+                                    gear_ratio=par.gear_ratio, share=par.forearm_elbow_share)
+        lum = IntervalFunction(ca.Function("lumped", [th], [ca.vertcat(mt, It, mgt)]))([t_lo[act][None]],
+                                                                                        [t_hi[act][None]])
+        l_lo, l_hi = lum.lo[0][0], lum.hi[0][0]
+        l0 = np.array([m0, I0, g0])
+        tl = par.torque_limit
+        r3 = float(np.nextafter(math.sqrt(3.0), np.inf))
+        up = lambda v: float(np.nextafter(v * (1.0 + 4 * _EPS), np.inf))  # noqa: E731 - a few rounded operations
+        boxes = 0
+        notes = []
+        # 1. the torque term over the workspace, at the dominant corner of (I_t, m_t)
+        best = sampled.value if sampled is not None else 0.0
+        A = math.inf
+        d_lo, d_hi = np.nextafter(l_lo - l0, -np.inf), np.nextafter(l_hi - l0, np.inf)
+        corner = self._dominant_corner(lam_lo, lam_hi, d_lo, d_hi)
+        if corner is not None:
+            dlum = (d_lo if corner == "lo" else d_hi).copy()
+            dlum[2] = 0.0  # M does not depend on m_g
+            res = self._norm_max("l_d (torque term)", self._torque_upper(dlum), self._torque_point(dlum), tol / 10,
+                                 max_boxes, show_progress)
+            A, boxes = res.certified, boxes + res.boxes
+            notes.append(f"torque term max ||phi_{corner}(S) tau_v|| <= {A:.5g} ({res.boxes} boxes)")
+            if np.all(np.isfinite(res.best_point)):
+                best = max(best, self._disturbance_point(res.best_point, t_lo if corner == "lo" else t_hi, dlum, V_m))
+        else:
+            notes.append("torque term T sqrt(3) max |phi| (no corner of the masses dominates)")
+        # 2. the gravity bases G_1 (travelling mass) and G_3 (arms) over the workspace
+        K = []
+        for k in (0, 2):
+            e = [0.0, 0.0, 0.0]
+            e[k] = 1.0
+            res = self._norm_max(f"l_d (||G({e})||)", self._gravity_upper(e),
+                                 lambda U, e=e: self._gravity_point(U, e), tol, max_boxes, show_progress)
+            K.append(res.certified)
+            boxes += res.boxes
+        K1 = up(up(K[0]) + up(up(K_c * V_m) * V_m / m0))
+        K3 = K[1]
+        W_f = up(up(mm.viscous_friction * V_m) + up(r3 * mm.coulomb_friction) + float(mm.disturbance_bound))
+        # 3. the right side as a function of the link masses, maximised over their box
+        phis = [self._phi_expr(lam, mt, It, m0, I0) for lam in (lam_lo, lam_hi)]
+        kappa = mt * I0 - m0 * It
         terms = {
-            "torque": phi_max * r3 * tl,
-            "friction, w_ext": (1.0 + phi_max) * (r3 * fc + W + b * V_m),
-            "gravity": dmg * ga + dm * gn + phi_max * (mgt * ga + mt * gn),
-            "Coriolis": (dm + phi_max * mt) / m0 * K_c * V_m * V_m,
+            "torque": ca.fmin(A, up(tl * r3) * ca.fmax(ca.fabs(phis[0]), ca.fabs(phis[1]))),
+            "friction, w_ext": W_f * ca.fmax(ca.fabs(1.0 - phis[0]), ca.fabs(1.0 - phis[1])),
+            "gravity, Coriolis (kappa)": K1 * ca.fabs(kappa) / (It + mt * lam_lo),
+            "arms' gravity": K3 * ca.fmax(ca.fabs((mgt - g0) - mgt * phis[0]), ca.fabs((mgt - g0) - mgt * phis[1])),
         }
-        bound = sum(terms.values()) * (1.0 + 1e-12)
-        return bound, ", ".join(f"{k} {v:.4g}" for k, v in terms.items()) + f" N m (phi_max = {phi_max:.4g})"
+        env = ca.Function("l_d_envelope", [th], [ca.cse(ca.vertcat(sum(terms.values()), *terms.values()))])
+        env_iv = IntervalFunction(env)
+        width = t_hi[act] - t_lo[act]
+
+        def upper(lo: Arr, hi: Arr) -> tuple[Arr, NDArray[np.bool_], Arr]:
+            r = env_iv([lo], [hi], strict=False)
+            mid = 0.5 * (lo + hi)
+            n, d = lo.shape
+            probe = np.repeat(mid[:, None, :], 2 * d, axis=1)
+            for j in range(d):
+                probe[:, 2 * j, j], probe[:, 2 * j + 1, j] = lo[:, j], hi[:, j]
+            v = np.array(env.map(n * 2 * d)(probe.reshape(-1, d).T))[0].reshape(n, d, 2)
+            contrib = np.abs(v[:, :, 1] - v[:, :, 0]) + 1e-9 * (hi - lo) / width
+            return r.hi[0][:, 0], r.valid, contrib
+
+        def point(P: Arr) -> Arr:
+            return np.array(env.map(len(P))(P.T))[0]
+
+        verts = np.array([[t_hi[act][j] if (i >> j) & 1 else t_lo[act][j] for j in range(len(act))]
+                          for i in range(2 ** len(act))]) if len(act) <= 10 else t_lo[act][None]
+        vv = point(verts)
+        prog = _progress(show_progress, "l_d (masses)")
+        res = branch_and_bound(upper, point, t_lo[act], t_hi[act], best=float(vv.max()),
+                               best_point=verts[int(vv.argmax())], tol=tol / 20, max_boxes=max_boxes, progress=prog)
+        if prog is not None:
+            sys.stderr.write("\r" + " " * 70 + "\r")
+        boxes += res.boxes
+        cert = float(np.nextafter(res.certified * (1.0 + 1e-12), np.inf))
+        at = np.array(env(res.best_point)).ravel()
+        method = ("d = Phi tau + (1 - Phi) w_f + kappa M_t^-1 (G_1 + C_1 qd) + (dm_g - m_g,t Phi) G_3 "
+                  "(Phi = Delta M M_t^-1 = phi(S)); triangle inequality between the four terms, each bounded from the "
+                  "certified beta1, beta2, K_c, ||G_1||, ||G_3|| and, for the torque term, a branch-and-bound over the "
+                  "workspace; maximised over the link masses by interval branch-and-bound: "
+                  + ", ".join(f"{k} {v:.4g}" for k, v in zip(terms, at[1:])) + " N m at the worst masses; "
+                  + "; ".join(notes))
+        return RigorousBound("l_d", "max", best, cert, boxes, time.perf_counter() - t0, cert - best <= tol * best,
+                             tol, method)
+
+    def _disturbance_point(self, u: Arr, theta: Arr, dlum: Arr, V_m: float) -> float:
+        """``||d||`` (the engine's own d) at the workspace point u, link masses theta and the torque vertex of the
+        largest ``||Phi tau_v||``, with the Coulomb vertex, w_ext and ``qd = +-V_m`` along ``Phi tau`` (a point value)."""
+        eng = self.engine
+        mm = eng.mismatch
+        _, fn = self._torque_functions(dlum)
+        U = np.asarray(u, dtype=float)[None, :3]
+        P = np.array(fn(U[0])).reshape(3, 3).T
+        tl = self.model.params.torque_limit
+        tv = tl * np.array([[s1, s2, s3] for s1 in (-1.0, 1.0) for s2 in (-1.0, 1.0) for s3 in (-1.0, 1.0)])
+        y = tv @ P.T
+        k = int(np.argmax(np.linalg.norm(y, axis=1)))
+        cands = []
+        for tau in (tv[k], -tv[k]):
+            yh = P @ tau
+            yh = yh / np.linalg.norm(yh)
+            for s in (1.0, -1.0):
+                cands.append((tau, s * V_m * yh, mm.coulomb_friction * np.sign(yh), mm.disturbance_bound * yh))
+        n = len(cands)
+        Q = np.repeat(self._q_of(U), n, axis=0)
+        d = eng._disturbance(Q, np.array([c[1] for c in cands]), np.tile(theta, (n, 1)), np.array([c[0] for c in cands]),
+                             np.array([c[2] for c in cands]), np.array([c[3] for c in cands]))
+        return float(np.linalg.norm(d, axis=1).max())
 
     # ------------------------------------------------------------ running one bound
     def compute(self, name: str, *, sampled: Bound | None = None, V_m: float | None = None,
@@ -1083,17 +1390,11 @@ def rigorous_bounds(bounds: Bounds, engine: BoundsEngine, *, names: Sequence[str
         out[n] = rig.compute(n, sampled=bounds.get(n), V_m=V_m, tol=tol, max_boxes=budget,
                              show_progress=show, K_c=out.get("K_c"))
     if want_ld:
-        t1 = time.perf_counter()
         b1, b2, kc = out["beta1"], out["beta2"], out["K_c"]
         if all(math.isfinite(b.certified) for b in (b1, b2, kc)):
-            cert, terms = rig.disturbance_bound(b1.certified, b2.certified, kc.certified, V_m)
-            best = bounds.l_d.value
-            out["l_d"] = RigorousBound(
-                "l_d", "max", best, cert, 0, time.perf_counter() - t1, cert - best <= tol * best, tol,
-                "from the certified beta1, beta2, K_c and the structure of Codourey's model (triangle "
-                "inequality between the terms, see RigorousEngine.disturbance_bound): " + terms)
-            notes.append("l_d: its certified bound adds the torque, friction, gravity and Coriolis terms by the "
-                         "triangle inequality; the best point value is the sampled one (not within the gap)")
+            out["l_d"] = rig.disturbance_bound(b1.certified, b2.certified, kc.certified, V_m, sampled=bounds.l_d,
+                                               tol=tol, max_boxes=max_boxes if max_boxes is not None
+                                               else DEFAULT_MAX_BOXES, show_progress=show)
         else:
             notes.append("l_d: no certified bound (beta1, beta2 or K_c has no finite enclosure)")
     if names is not None:

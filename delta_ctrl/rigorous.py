@@ -34,10 +34,14 @@ Jacobians):
   enclosure is the enclosure of K_c times V_m;
 - ``K_G = max ||G||``: the largest norm over the interval vector, ``sqrt(sum_i max(lo_i^2,
   hi_i^2))``;
-- ``l_d = max ||d||`` of eq. (3): from the certified beta1, beta2 and K_c and the structure
-  of the model (M, C, G linear in the lumped masses, ``M = I_b 1 + m_nt J^T J``), term by
-  term (:meth:`RigorousEngine.disturbance_bound`): a finite certified bound, though not
-  within 2 % of the sampled value (the triangle inequality between its terms);
+- ``l_d = max ||d||`` of eq. (8), d of eq. (3) (:meth:`RigorousEngine.disturbance_bound`): in
+  Codourey's model (M, C, G linear in the lumped masses, ``M = m_nt S + I_b 1``, checked on
+  the SX graphs) ``d = Phi tau + (1 - Phi) w_f + kappa M_t^-1 (G_1 + C_1 qd) + (dm_g - m_g,t Phi) G_3``
+  with ``Phi = Delta M M_t^-1`` a function of S and ``kappa = m_t I_0 - m_0 I_t``, so that the
+  gravity and Coriolis mismatches nearly cancel; the terms are bounded from the certified
+  beta1, beta2, K_c and the norms of the unit-mass gravity vectors, the torque term (most of
+  l_d) by a branch-and-bound over the workspace at the dominant corner of the masses, and
+  their sum is maximised over the box of link masses by an interval branch-and-bound;
 - alpha of (9) is not a workspace bound: it is the trajectory's, and between the samples
   it is bounded from the time law's derivative limits (:func:`alpha_between_samples`).
 
@@ -169,6 +173,24 @@ def _vector_norm_upper(lo: Arr, hi: Arr) -> Arr:
     """``max ||v||`` over interval vectors (N, n): the farthest corner, rounded up."""
     m = np.maximum(lo * lo, hi * hi)
     return np.nextafter(np.sqrt(np.nextafter(m.sum(axis=1) * (1.0 + 4 * _EPS), np.inf)), np.inf)
+
+
+#: The eight vertices of the cube of three noise symbols (the linear part of a norm or an extreme eigenvalue
+#: is convex (concave) in them: its extremes lie there).
+_NOISE_VERTICES = np.array([[sa, sb, sc] for sa in (-1.0, 1.0) for sb in (-1.0, 1.0) for sc in (-1.0, 1.0)])
+
+
+def _matrix_form(res: AffineResult, ok: NDArray[np.bool_]) -> tuple[Arr, Arr, Arr, Arr]:
+    """A 3 x 3 matrix (column-major outputs) in affine form over three noise symbols, at the boxes ``ok``.
+
+    Returns its centre (N, 3, 3), its coefficients (N, 3, 3, 3) as (row, column, symbol), its
+    entrywise error (N, 3, 3) and its linear part at the eight vertices of the noise cube (N, 8, 3, 3).
+    """
+    m = int(ok.sum())
+    c0 = res.c[ok].reshape(m, 3, 3).swapaxes(1, 2)
+    L = res.C[ok].reshape(m, 3, 3, 3).swapaxes(1, 2)
+    E = res.e[ok].reshape(m, 3, 3).swapaxes(1, 2)
+    return c0, L, E, c0[:, None] + np.einsum("nijk,ek->neij", L, _NOISE_VERTICES)
 
 
 # ---------------------------------------------------------------------------- branch and bound
@@ -640,7 +662,6 @@ class RigorousEngine:
         f = self.model.functions
         cart = self.workspace.space == "cartesian"
         mva = self._composite("M_u", lambda q, x: ca.vec(f.mass_matrix_xq(q, x) if cart else f.mass_matrix(q)))
-        vert = np.array([[sa, sb, sc] for sa in (-1.0, 1.0) for sb in (-1.0, 1.0) for sc in (-1.0, 1.0)])
 
         def upper(lo: Arr, hi: Arr) -> tuple[Arr, NDArray[np.bool_], Arr]:
             n = len(lo)
@@ -650,11 +671,7 @@ class RigorousEngine:
             contrib = np.where(ok[:, None], 0.0, (hi - lo) * 1e300)
             if not ok.any():
                 return ub, ok, contrib
-            m = int(ok.sum())
-            M0 = res.c[ok].reshape(m, 3, 3).swapaxes(1, 2)
-            L = res.C[ok].reshape(m, 3, 3, 3).swapaxes(1, 2)  # (N, row, col, j)
-            E = res.e[ok].reshape(m, 3, 3).swapaxes(1, 2)
-            Mv = M0[:, None] + (L @ vert.T).transpose(0, 3, 1, 2)  # (N, 8, 3, 3)
+            _, L, E, Mv = _matrix_form(res, ok)  # Mv: the linear part at the noise vertices (N, 8, 3, 3)
             Mv = 0.5 * (Mv + np.swapaxes(Mv, 2, 3))
             E = 0.5 * (E + np.swapaxes(E, 1, 2))
             ev = np.linalg.eigvalsh(Mv)  # (N, 8, 3)
@@ -780,7 +797,7 @@ class RigorousEngine:
     def _coriolis_upper(self) -> BoxBound:
         """Upper bound of ``||C(q, v)||_2`` over boxes of (u, a, b, face), v = p / |p| (see :meth:`compute`)."""
         aff = self._coriolis_basis()
-        vert = np.array([[sa, sb, sc] for sa in (-1.0, 1.0) for sb in (-1.0, 1.0) for sc in (-1.0, 1.0)])
+        vert = _NOISE_VERTICES
 
         def upper(lo: Arr, hi: Arr) -> tuple[Arr, NDArray[np.bool_], Arr]:
             n = len(lo)
@@ -892,7 +909,8 @@ class RigorousEngine:
                 ok &= bool(np.array_equal(v, np.eye(3)) if want == "eye" else not v.any())
             if not ok:
                 raise ConfigError(f"no certified l_d: the model's {name} is not of the form of Codourey's model "
-                                  "(linear in the lumped masses, M = m_nt S + I_b 1, C = m_nt C_1, G = m_nt G_1 + m_g G_3)")
+                                  "(linear in the lumped masses, M = m_nt S + I_b 1, C = m_nt C_1, "
+                                  "G = m_nt G_1 + m_g G_3)")
         self._cache["mass_structure"] = True
 
     def _torque_functions(self, dlum: Arr) -> tuple[MeanValueAffine, ca.Function]:
@@ -923,21 +941,14 @@ class RigorousEngine:
         mva, _ = self._torque_functions(dlum)
         tl = self.model.params.torque_limit
         tv = tl * np.array([[1.0, 1.0, 1.0], [1.0, 1.0, -1.0], [1.0, -1.0, 1.0], [-1.0, 1.0, 1.0]])
-        ev = np.array([[sa, sb, sc] for sa in (-1.0, 1.0) for sb in (-1.0, 1.0) for sc in (-1.0, 1.0)])
 
         def upper(lo: Arr, hi: Arr) -> tuple[Arr, NDArray[np.bool_], Arr]:
-            n = len(lo)
             res = mva(lo, hi)
             ok = res.valid & np.all(np.isfinite(res.e), axis=1) & np.all(np.isfinite(res.C), axis=(1, 2))
-            ub = np.full(n, np.inf)
-            contrib = (hi - lo) * 1e300
+            ub, contrib = np.full(len(lo), np.inf), (hi - lo) * 1e300
             if not ok.any():
                 return ub, ok, contrib
-            m = int(ok.sum())
-            P0 = res.c[ok].reshape(m, 3, 3).swapaxes(1, 2)
-            L = res.C[ok].reshape(m, 3, 3, 3).swapaxes(1, 2)  # (N, row, col, j)
-            E = res.e[ok].reshape(m, 3, 3).swapaxes(1, 2)
-            Pv = P0[:, None] + np.einsum("nijk,ek->neij", L, ev)  # (N, 8, 3, 3)
+            P0, L, E, Pv = _matrix_form(res, ok)
             y = np.einsum("neij,vj->nevi", Pv, tv)  # (N, 8, 4, 3)
             mag = np.abs(P0) + np.abs(L).sum(axis=3)
             err = np.einsum("nij,vj->nvi", E + 8 * _EPS * mag, np.abs(tv))
@@ -979,7 +990,8 @@ class RigorousEngine:
 
     @staticmethod
     def _phi_expr(lam: ca.SX | float, mt: ca.SX, It: ca.SX, m0: float, I0: float) -> ca.SX:
-        """phi(lam) = 1 - (I_0 + m_0 lam) / (I_t + m_t lam): the eigenvalue of Delta M M_t^-1 for the eigenvalue lam of S."""
+        """phi(lam) = 1 - (I_0 + m_0 lam) / (I_t + m_t lam): the eigenvalue of Delta M M_t^-1 at the eigenvalue lam
+        of S (the masses appear once: no dependency in interval arithmetic over them)."""
         return 1.0 - (I0 + m0 * lam) / (It + mt * lam)
 
     def _dominant_corner(self, lam_lo: float, lam_hi: float, d_lo: Arr, d_hi: Arr) -> str | None:
@@ -1114,6 +1126,9 @@ class RigorousEngine:
         # the link masses (the mismatch's box; fixed ones held) and their lumped masses, rigorously
         t_lo, t_hi = (np.asarray(a, dtype=float) for a in eng._box)
         act = np.flatnonzero(t_hi > t_lo)
+        fixed = len(act) == 0
+        if fixed:  # no link mass varies: one degenerate coordinate
+            act = np.array([0])
         th = ca.SX.sym("theta", len(act))
         full = [ca.DM(t_lo[i]) for i in range(len(t_lo))]
         for k, i in enumerate(act):
@@ -1136,7 +1151,10 @@ class RigorousEngine:
         A = math.inf
         d_lo, d_hi = np.nextafter(l_lo - l0, -np.inf), np.nextafter(l_hi - l0, np.inf)
         corner = self._dominant_corner(lam_lo, lam_hi, d_lo, d_hi)
-        if corner is not None:
+        if np.all(np.abs(np.concatenate([d_lo[:2], d_hi[:2]])) <= 1e-12 * np.tile(l0[:2], 2)):
+            # m_nt and I_b known to 1e-12: the torque term's closed form below is under 1e-11 N m
+            notes.append("torque term T sqrt(3) max |phi| (the travelling mass and the arm inertia are known)")
+        elif corner is not None:
             dlum = (d_lo if corner == "lo" else d_hi).copy()
             dlum[2] = 0.0  # M does not depend on m_g
             res = self._norm_max("l_d (torque term)", self._torque_upper(dlum), self._torque_point(dlum), tol / 10,
@@ -1156,6 +1174,9 @@ class RigorousEngine:
                                  lambda U, e=e: self._gravity_point(U, e), tol, max_boxes, show_progress)
             K.append(res.certified)
             boxes += res.boxes
+        if not all(math.isfinite(k) for k in K):
+            return RigorousBound("l_d", "max", best, math.inf, boxes, time.perf_counter() - t0, False, tol,
+                                 "no finite enclosure of ||G_1|| or ||G_3|| within the box budget")
         K1 = up(up(K[0]) + up(up(K_c * V_m) * V_m / m0))
         K3 = K[1]
         W_f = up(up(mm.viscous_friction * V_m) + up(r3 * mm.coulomb_friction) + float(mm.disturbance_bound))
@@ -1180,7 +1201,7 @@ class RigorousEngine:
             for j in range(d):
                 probe[:, 2 * j, j], probe[:, 2 * j + 1, j] = lo[:, j], hi[:, j]
             v = np.array(env.map(n * 2 * d)(probe.reshape(-1, d).T))[0].reshape(n, d, 2)
-            contrib = np.abs(v[:, :, 1] - v[:, :, 0]) + 1e-9 * (hi - lo) / width
+            contrib = np.abs(v[:, :, 1] - v[:, :, 0]) + 1e-9 * (hi - lo) / np.where(width > 0, width, 1.0)
             return r.hi[0][:, 0], r.valid, contrib
 
         def point(P: Arr) -> Arr:
@@ -1189,14 +1210,18 @@ class RigorousEngine:
         verts = np.array([[t_hi[act][j] if (i >> j) & 1 else t_lo[act][j] for j in range(len(act))]
                           for i in range(2 ** len(act))]) if len(act) <= 10 else t_lo[act][None]
         vv = point(verts)
-        prog = _progress(show_progress, "l_d (masses)")
-        res = branch_and_bound(upper, point, t_lo[act], t_hi[act], best=float(vv.max()),
-                               best_point=verts[int(vv.argmax())], tol=tol / 20, max_boxes=max_boxes, progress=prog)
-        if prog is not None:
-            sys.stderr.write("\r" + " " * 70 + "\r")
-        boxes += res.boxes
-        cert = float(np.nextafter(res.certified * (1.0 + 1e-12), np.inf))
-        at = np.array(env(res.best_point)).ravel()
+        if not fixed:
+            prog = _progress(show_progress, "l_d (masses)")
+            res = branch_and_bound(upper, point, t_lo[act], t_hi[act], best=float(vv.max()),
+                                   best_point=verts[int(vv.argmax())], tol=tol / 20, max_boxes=max_boxes,
+                                   progress=prog)
+            if prog is not None:
+                sys.stderr.write("\r" + " " * 70 + "\r")
+            boxes, top, worst = boxes + res.boxes, res.certified, res.best_point
+        else:  # the link masses are known: the enclosure at that point
+            top, worst = float(upper(t_lo[act][None], t_hi[act][None])[0][0]), verts[0]
+        cert = float(np.nextafter(top * (1.0 + 1e-12), np.inf))
+        at = np.array(env(worst)).ravel()
         method = ("d = Phi tau + (1 - Phi) w_f + kappa M_t^-1 (G_1 + C_1 qd) + (dm_g - m_g,t Phi) G_3 "
                   "(Phi = Delta M M_t^-1 = phi(S)); triangle inequality between the four terms, each bounded from the "
                   "certified beta1, beta2, K_c, ||G_1||, ||G_3|| and, for the torque term, a branch-and-bound over the "
@@ -1207,8 +1232,9 @@ class RigorousEngine:
                              tol, method)
 
     def _disturbance_point(self, u: Arr, theta: Arr, dlum: Arr, V_m: float) -> float:
-        """``||d||`` (the engine's own d) at the workspace point u, link masses theta and the torque vertex of the
-        largest ``||Phi tau_v||``, with the Coulomb vertex, w_ext and ``qd = +-V_m`` along ``Phi tau`` (a point value)."""
+        """``||d||`` (the engine's own d) at the workspace point u, link masses theta and the torque vertex of
+        the largest ``||Phi tau_v||``, with the Coulomb vertex, w_ext and ``qd = +-V_m`` along ``Phi tau``
+        (a point value)."""
         eng = self.engine
         mm = eng.mismatch
         _, fn = self._torque_functions(dlum)
@@ -1226,8 +1252,8 @@ class RigorousEngine:
                 cands.append((tau, s * V_m * yh, mm.coulomb_friction * np.sign(yh), mm.disturbance_bound * yh))
         n = len(cands)
         Q = np.repeat(self._q_of(U), n, axis=0)
-        d = eng._disturbance(Q, np.array([c[1] for c in cands]), np.tile(theta, (n, 1)), np.array([c[0] for c in cands]),
-                             np.array([c[2] for c in cands]), np.array([c[3] for c in cands]))
+        tau, qd, cc, w = (np.array([c[k] for c in cands]) for k in range(4))
+        d = eng._disturbance(Q, qd, np.tile(theta, (n, 1)), tau, cc, w)
         return float(np.linalg.norm(d, axis=1).max())
 
     # ------------------------------------------------------------ running one bound

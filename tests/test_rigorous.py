@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -29,6 +30,7 @@ from delta_ctrl.rigorous import (
     alpha_between_samples,
     branch_and_bound,
     eig_enclosure,
+    rigorous_bounds,
     rigorous_verdict,
     spectral_norm_upper,
 )
@@ -114,31 +116,35 @@ def test_alpha_between_samples_covers_the_continuous_maximum() -> None:
     assert L >= w * w  # the true Lipschitz constant is about w^2
 
 
-def _stand_in(name: str, value: float) -> RigorousBound:
-    """A bound taken as enclosed at ``value`` (stands in for an enclosure the test does not compute)."""
-    return RigorousBound(name, "max", value, value, 0, 0.0, True, 0.02, "stand-in for the test")
-
-
 def test_gains_passing_the_sampled_certificate_but_not_the_rigorous_one_are_not_certified(
-        engine: BoundsEngine, certified: dict[str, RigorousBound]) -> None:
-    """H sits between the right side of (15) with sampled and with certified beta2, K_G: sampled passes, rigorous fails."""
-    traj_qd = np.array([[2.0, -1.0, 0.5], [3.0, 1.0, -2.0]])
-    traj_qdd = np.array([[50.0, -20.0, 10.0], [-60.0, 30.0, 5.0]])
-    bounds = compute_bounds(MODEL, engine.workspace, qd_d=traj_qd, qdd_d=traj_qdd, lam=0.5, samples=2**12,
+        engine: BoundsEngine, certified: dict[str, RigorousBound], coriolis_and_disturbance: dict[str, Any]) -> None:
+    """Case 1's bounds: H between the right side of (15) with the sampled and with the certified bounds
+    (every one a real enclosure: beta1, beta2, K_G, K_c, mu = K_c V_m, l_d and alpha between samples):
+    the sampled certificate passes, the rigorous one does not."""
+    traj = case_trajectory(1, model=MODEL)
+    bounds = compute_bounds(MODEL, engine.workspace, qd_d=traj.qd, qdd_d=traj.qdd, t=traj.t, lam=0.5, samples=2**12,
                             engine=engine, show_progress=False)
+    assert bounds.V_m.value == coriolis_and_disturbance["V_m"]  # the same V_m as the certified K_c, mu, l_d
     sampled = bounds.values()
-    rig_values = {**sampled, "beta2": certified["beta2"].certified, "K_G": certified["K_G"].certified}
+    fine = case_trajectory(1, model=MODEL, dt=traj.dt / 20)
+    alpha = rigorous_bounds(bounds, engine, names=("alpha",), alpha_fine=(fine.qd, fine.qdd, fine.dt),
+                            show_progress=False).get("alpha")
+    kc = coriolis_and_disturbance["K_c"]
+    mu = RigorousEngine(engine).compute("mu", V_m=bounds.V_m.value, K_c=kc)
+    rig = RigorousBounds({"beta1": certified["beta1"], "beta2": certified["beta2"], "K_G": certified["K_G"],
+                          "K_c": kc, "mu": mu, "alpha": alpha, "l_d": coriolis_and_disturbance["l_d_bound"]}, 0.02)
+    for name, b in rig.bounds.items():  # each certified side is on the safe side of the sampled value (rel. 1e-12)
+        side = -1.0 if name == "beta1" else 1.0
+        assert side * b.certified >= side * sampled[name] * (1 - 1e-12), name
     base = Gains.paper()
     rhs_s = inequalities(base, sampled)[0].rhs
-    rhs_r = inequalities(base, rig_values)[0].rhs
+    rhs_r = inequalities(base, rig.certified_values() | {"V_m": sampled["V_m"]})[0].rhs
     assert rhs_r > rhs_s  # the certified side is larger: there is a gap to put H into
     gains = base.replace(h=0.5 * (rhs_s + rhs_r), kp_min=2.0, kd_min=0.69, kd_max=0.7, kp_max=3.0)
     cert = certify(gains, bounds)
     assert cert.certified, cert.verdict()
-    rig = RigorousBounds({"beta1": certified["beta1"], "beta2": certified["beta2"], "K_G": certified["K_G"],
-                          **{n: _stand_in(n, sampled[n]) for n in ("K_c", "mu", "alpha", "l_d")}}, 0.02)
     verdict = rigorous_verdict(gains, sampled, rig)
-    assert not verdict.certified
+    assert not verdict.certified and verdict.missing == ()
     assert [i.id for i in verdict.inequalities if not i.holds] == ["15"]
     assert "NOT CERTIFIED" in verdict.verdict() and "certified bounds used" in verdict.verdict()
     # a bound without an enclosure: never certified, whatever the margins
@@ -194,20 +200,20 @@ def test_cli_rejects_a_box_budget_beyond_the_limit(capsys: pytest.CaptureFixture
 
 
 @pytest.fixture(scope="module")
-def coriolis_and_disturbance(engine: BoundsEngine) -> dict[str, RigorousBound | float]:
-    """K_c (tolerance 10 %), beta1, beta2 (20 %) enclosed, and l_d bounded from them; V_m of case 1.
+def coriolis_and_disturbance(engine: BoundsEngine) -> dict[str, Any]:
+    """K_c (tolerance 10 %), beta1, beta2 (20 %) enclosed, and l_d (10 %) bounded from them; V_m of case 1.
 
     Looser tolerances than the CLI's 2 % keep the test short: the enclosures are as
     rigorous, only wider.
     """
     rig = RigorousEngine(engine)
     sampled = engine.compute(["beta1", "beta2", "K_c"], 10**4, refine=False, show_progress=False)
-    out: dict[str, RigorousBound | float] = {
-        n: rig.compute(n, sampled=sampled[n], tol=0.1 if n == "K_c" else 0.2) for n in sampled}
+    out: dict[str, Any] = {n: rig.compute(n, sampled=sampled[n], tol=0.1 if n == "K_c" else 0.2) for n in sampled}
     traj = case_trajectory(1, model=MODEL)
     out["V_m"] = speed_bound(engine.workspace, traj.qd).value
-    out["l_d"] = rig.disturbance_bound(out["beta1"].certified, out["beta2"].certified, out["K_c"].certified,
-                                       out["V_m"])[0]
+    out["l_d_bound"] = rig.disturbance_bound(out["beta1"].certified, out["beta2"].certified, out["K_c"].certified,
+                                             out["V_m"], tol=0.1)
+    out["l_d"] = out["l_d_bound"].certified
     return out
 
 
@@ -226,11 +232,87 @@ def test_certified_K_c_holds_at_a_million_samples(engine: BoundsEngine, coriolis
 
 def test_certified_l_d_holds_at_a_million_samples(engine: BoundsEngine, coriolis_and_disturbance) -> None:
     """||d|| of eq. (3), through the engine's own expression of d, <= the certified l_d at 10^6 samples
-    (workspace, joint speed ball, mass vertices, torque and Coulomb vertices, w_ext on its sphere)."""
+    (workspace, joint speed ball, mass vertices, torque and Coulomb vertices, w_ext on its sphere), and
+    <= it at the sampled bound's IPOPT-refined local maxima; the gap reaches the fixture's 10 %."""
     V = coriolis_and_disturbance["V_m"]
     record, _ = engine.sample(["l_d"], 10**6, V_m=V, seed=3, show_progress=False)["l_d"]
     assert record[-1][0] == str(10**6)
     assert record[-1][1] <= coriolis_and_disturbance["l_d"]
+    refined = engine.compute(["l_d"], 10**4, V_m=V, seed=4, show_progress=False)["l_d"].value
+    assert refined <= coriolis_and_disturbance["l_d"]
+    ld = coriolis_and_disturbance["l_d_bound"]
+    assert ld.best <= ld.certified and ld.converged and ld.gap <= 0.1
+
+
+def test_disturbance_decomposition_that_the_certified_l_d_rests_on(engine: BoundsEngine) -> None:
+    """The engine's d (the true robot's dynamics solved for qdd, eq. (3)) equals
+    Phi tau + (1 - Phi) w_f + kappa M_t^-1 (G_1 + C_1 qd) + (dm_g - m_g,t Phi) G_3 built from the unit-mass
+    M, C, G (to 1e-12 N m; |d| <= 1 N m, so this is round-off), and ||Phi tau|| never exceeds the
+    lowest-mass corner's max_v ||phi_lo(S) tau_v|| (relative 1e-12), at 2000 random states."""
+    from delta_ctrl.params import lumped_masses  # noqa: PLC0415
+
+    n = 2000
+    rng = np.random.default_rng(11)
+    mm, par = engine.mismatch, MODEL.params
+    t_lo, t_hi = engine._box
+    X = engine.workspace.sample(n, seed=11)
+    Q = MODEL.check_x_batch(X)
+    TH = rng.uniform(t_lo, t_hi, (n, len(t_lo)))
+    TH[:8] = t_lo  # and the corner where l_d lies
+    tl, V = par.torque_limit, 8.0
+    TAU = rng.uniform(-tl, tl, (n, 3))
+    CC = rng.uniform(-mm.coulomb_friction, mm.coulomb_friction, (n, 3))
+    W = rng.normal(size=(n, 3))
+    W *= mm.disturbance_bound * rng.uniform(0, 1, (n, 1)) / np.linalg.norm(W, axis=1, keepdims=True)
+    QD = rng.normal(size=(n, 3))
+    QD *= V * rng.uniform(0, 1, (n, 1)) / np.linalg.norm(QD, axis=1, keepdims=True)
+    d = engine._disturbance(Q, QD, TH, TAU, CC, W)
+    raw = dict(zip(mm.parameter_names, TH.T))
+    mt, It, mgt = (np.asarray(v) for v in lumped_masses(
+        raw["plate_mass"], raw["payload_mass"], raw["upper_arm_mass"], raw["forearm_mass"], raw["elbow_mass"],
+        raw["motor_inertia"], upper_arm_length=par.upper_arm_length, gear_ratio=par.gear_ratio,
+        share=par.forearm_elbow_share))
+    m0, I0, g0 = par.inertial_vector()
+    e = lambda k: np.tile(np.eye(3)[k], (n, 1))  # noqa: E731 - unit lumped masses
+    S = MODEL.batch("mass_matrix_theta", Q, e(0))
+    G1, G3 = MODEL.batch("gravity_theta", Q, e(0)), MODEL.batch("gravity_theta", Q, e(2))
+    C1qd = np.einsum("nij,nj->ni", MODEL.batch("coriolis_matrix_theta", Q, QD, e(0)), QD)
+    eye = np.eye(3)
+    Mt = It[:, None, None] * eye + mt[:, None, None] * S
+    Mt_inv = np.linalg.inv(Mt)
+    Phi = ((It - I0)[:, None, None] * eye + (mt - m0)[:, None, None] * S) @ Mt_inv
+    wf = mm.viscous_friction * QD + CC + W
+    kappa = mt * I0 - m0 * It
+    mv = lambda A, v: np.einsum("nij,nj->ni", A, v)  # noqa: E731
+    pred = (mv(Phi, TAU) + mv(eye - Phi, wf) + kappa[:, None] * mv(Mt_inv, G1 + C1qd)
+            + (mgt - g0)[:, None] * G3 - mgt[:, None] * mv(Phi, G3))
+    assert np.abs(pred - d).max() <= 1e-12
+    mt_lo, It_lo, _ = lumped_masses(*(t_lo[mm.parameter_names.index(k)] for k in (
+        "plate_mass", "payload_mass", "upper_arm_mass", "forearm_mass", "elbow_mass", "motor_inertia")),
+        upper_arm_length=par.upper_arm_length, gear_ratio=par.gear_ratio, share=par.forearm_elbow_share)
+    M_lo = It_lo * eye + mt_lo * S
+    phi_lo = ((It_lo - I0) * eye + (mt_lo - m0) * S) @ np.linalg.inv(M_lo)
+    verts = tl * np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)], float)
+    corner = np.linalg.norm(np.einsum("nij,vj->nvi", phi_lo, verts), axis=2).max(axis=1)
+    assert np.all(np.linalg.norm(mv(Phi, TAU), axis=1) <= corner * (1 + 1e-12))
+
+
+def test_dominant_corner_check_agrees_with_point_values(engine: BoundsEngine) -> None:
+    """The interval check of which mass corner's |phi(lam)| dominates agrees with a grid of 10^4 point values."""
+    rig = RigorousEngine(engine)
+    m0, I0, _ = MODEL.params.inertial_vector()
+    lam = np.linspace(0.012, 0.114, 10**4)
+
+    def phi(d):
+        return 1.0 - (I0 + m0 * lam) / (I0 + d[1] + (m0 + d[0]) * lam)
+
+    symmetric = (np.array([-0.0035, -2.1e-4, 0.0]), np.array([0.0035, 2.1e-4, 0.0]))
+    crossing = (np.array([-0.0035, 2.1e-4, 0.0]), np.array([0.0035, -2.1e-4, 0.0]))  # phi changes sign in lam
+    for lo, hi in (symmetric, symmetric[::-1], crossing):
+        diff = np.abs(phi(lo)) - np.abs(phi(hi))
+        expect = "lo" if diff.min() >= 0 else "hi" if diff.max() <= 0 else None
+        assert rig._dominant_corner(0.012, 0.114, lo, hi) == expect
+    assert rig._dominant_corner(0.012, 0.114, *symmetric) == "lo"
 
 
 def test_cli_rejects_bad_rigorous_options(capsys: pytest.CaptureFixture[str]) -> None:

@@ -1535,8 +1535,8 @@ def report_section(study: Any) -> list[Any]:
 
     The cheap setting keeps ``make report`` short: beta1, beta2 and K_G (about 2 s together,
     one computation for both cases, as they depend on the workspace only) and alpha per case
-    (resampled trajectory); K_c, mu and l_d (K_c's branch-and-bound takes about a minute;
-    mu and l_d follow from it) are left to ``delta-ctrl certify --rigorous``. The verdict
+    (resampled trajectory); K_c, mu and l_d (the branch-and-bounds of K_c and l_d take about
+    20 s and 8 s on two idle cores; mu follows from K_c) are left to ``delta-ctrl certify --rigorous``. The verdict
     uses the certified side, so it cannot be "certified" while a bound lacks an enclosure:
     it says which.
     """
@@ -1548,7 +1548,7 @@ def report_section(study: Any) -> list[Any]:
         "enclosed by branch-and-bound over the model's CasADi graph (outward-rounded interval and affine "
         "arithmetic, second-order mean-value forms, gap 2 %), and the verdict uses the certified side. The report "
         "computes the quick ones (beta1, beta2, K_G, alpha); 'delta-ctrl certify --rigorous' computes every one, "
-        "K_c, mu and l_d included (K_c's branch-and-bound takes about a minute).")]
+        "K_c, mu and l_d included (the branch-and-bounds of K_c and l_d take about half a minute).")]
     shared: RigorousBounds | None = None
     for c, cs in study.cases.items():
         b = cs.certificate.bounds

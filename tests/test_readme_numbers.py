@@ -284,9 +284,11 @@ def test_certified_coriolis_disturbance_and_verdicts(rigorous_all: dict[int, dic
     check("K_c ≤ {} kg m² (gap {} %, after {} boxes), so μ = K_c V_m ≤ {} N m s/rad",
           [b1["K_c"]["certified"], _pct(b1["K_c"]["gap"]), b1["K_c"]["boxes"], b1["mu"]["certified"]])
     check("(case 1) and {} N m s/rad (case 2);", [b2["mu"]["certified"]])
-    check("l_d ≤ {} N m (case 1) and {} N m (case 2)", [b1["l_d"]["certified"], b2["l_d"]["certified"]])
-    check("but {} % above the sampled {} N m", [_pct(b1["l_d"]["gap"]), b1["l_d"]["value"]])
-    assert not b1["l_d"]["converged"] and not b2["l_d"]["converged"]  # "not within 2 %"
+    check("l_d ≤ {} N m (case 1) and {} N m (case 2), gaps {} % and {} % to the sampled {} N m and {} N m "
+          "(after {} boxes)", [b1["l_d"]["certified"], b2["l_d"]["certified"], _pct(b1["l_d"]["gap"]),
+                               _pct(b2["l_d"]["gap"]), b1["l_d"]["value"], b2["l_d"]["value"], b1["l_d"]["boxes"]])
+    assert b1["l_d"]["converged"] and b2["l_d"]["converged"]  # every gap within 2 %
+    assert all(b["converged"] for r in rigorous_all.values() for b in r["bounds"].values() if "converged" in b)
     i1 = rigorous_all[1]["rigorous"]["inequalities"][0]
     i2 = rigorous_all[2]["rigorous"]["inequalities"][0]
     check("the paper's gains fail (15) by {} N m (−{} %)", [-i1["margin"], -_pct(i1["relative_margin"])])

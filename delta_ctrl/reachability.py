@@ -28,38 +28,79 @@ from numpy.typing import NDArray
 
 from .numeric import compile_c, jit_enabled
 
-__all__ = ["controllable_sets", "forward_pass", "pair_bounds", "kernel_available"]
+__all__ = ["controllable_sets", "forward_pass", "pair_bounds", "newton_bounds", "kernel_available", "NEWTON_STEPS"]
 
-_SOURCE = r"""
+#: Steps of the static bounds' Newton iteration before it hands a row to :func:`pair_bounds`.
+NEWTON_STEPS: int = 32
+
+_SOURCE = f"#define NEWTON_STEPS {NEWTON_STEPS}\n" + r"""
 #include <math.h>
 #include <stddef.h>
 
+/* The static bounds of one interval: the x-interval where every lower line lies below every
+   upper line, within [lo0, hi0]. Newton's method on the concave g(x) = min_m r_m(x) -
+   max_j l_j(x), from hi0 leftwards and from lo0 rightwards: at a violated x, the step goes to
+   the crossing of the most violated pair (the tangent of g there), so it ends at the
+   projection's end in as many steps as g has pieces on the way (1 to 3 in practice).
+   Returns 0 on success; 1 when it cannot conclude (an end not finite, a violated pair that
+   does not cross on that side, which happens when the set is empty, or NEWTON_STEPS steps):
+   then the caller takes the exhaustive crossing of every pair. */
+static int topp_static(int mu, int ml, const double *R0, const double *R1, const double *L0,
+                       const double *L1, double hi0, double lo0, double *hi_out, double *lo_out)
+{
+    if (!isfinite(hi0) || !isfinite(lo0)) return 1;
+    for (int side = 0; side < 2; ++side) {
+        double x = side == 0 ? hi0 : lo0;
+        int it = 0;
+        for (; it < NEWTON_STEPS; ++it) {
+            double U = INFINITY, L = -INFINITY;
+            int ms = -1, js = -1;
+            for (int m = 0; m < mu; ++m) { double v = R0[m] + R1[m] * x; if (v < U) { U = v; ms = m; } }
+            for (int j = 0; j < ml; ++j) { double v = L0[j] + L1[j] * x; if (v > L) { L = v; js = j; } }
+            if (L <= U) break;
+            double d = L1[js] - R1[ms], e = R0[ms] - L0[js];
+            if (side == 0 ? !(d > 0) : !(d < 0)) return 1;
+            double q = e / d;
+            if (side == 0 ? !(q < x) : !(q > x)) break;
+            x = q;
+        }
+        if (it == NEWTON_STEPS) return 1;
+        if (side == 0) *hi_out = x; else *lo_out = x;
+    }
+    return 0;
+}
+
 /* Backward pass. n intervals; rows of r0, r1 (n x mu) and l0, l1 (n x ml) are C-ordered.
    hi[n], lo[n] hold the last point's set on entry. Returns -1, or the first index (from the
-   end) where the set is empty; then hi[i], lo[i] hold the bounds found there. */
+   end) where the set is empty; then hi[i], lo[i] hold the bounds found there. exhaustive:
+   the static bounds from every pair's crossing on every interval (no Newton). */
 int topp_backward(int n, int mu, int ml, const double *r0, const double *r1, const double *l0,
                   const double *l1, const double *hi0, const double *lo0, const double *ds2,
-                  const unsigned char *stop, double tol, double *hi, double *lo)
+                  const unsigned char *stop, double tol, int exhaustive, double *hi, double *lo)
 {
     for (int i = n - 1; i >= 0; --i) {
         const double *R0 = r0 + (size_t)i * mu, *R1 = r1 + (size_t)i * mu;
         const double *L0 = l0 + (size_t)i * ml, *L1 = l1 + (size_t)i * ml;
-        double h = hi0[i], lw = lo0[i], ph = INFINITY, pl = -INFINITY;
-        int flat = 0;
-        for (int j = 0; j < ml; ++j) {
-            /* branch-free, so that the compiler vectorises it (division is exact either way) */
-            const double lj0 = L0[j], lj1 = L1[j];
-            for (int m = 0; m < mu; ++m) {
-                double d = lj1 - R1[m], e = R0[m] - lj0;
-                double q = e / (d != 0 ? d : 1.0);
-                ph = (d > 0 && q < ph) ? q : ph;
-                pl = (d < 0 && q > pl) ? q : pl;
-                flat |= (d == 0) & (e < 0);
+        double h = hi0[i], lw = lo0[i];
+        if (exhaustive || topp_static(mu, ml, R0, R1, L0, L1, hi0[i], lo0[i], &h, &lw)) {
+            double ph = INFINITY, pl = -INFINITY;
+            int flat = 0;
+            h = hi0[i]; lw = lo0[i];
+            for (int j = 0; j < ml; ++j) {
+                /* branch-free, so that the compiler vectorises it (division is exact either way) */
+                const double lj0 = L0[j], lj1 = L1[j];
+                for (int m = 0; m < mu; ++m) {
+                    double d = lj1 - R1[m], e = R0[m] - lj0;
+                    double q = e / (d != 0 ? d : 1.0);
+                    ph = (d > 0 && q < ph) ? q : ph;
+                    pl = (d < 0 && q > pl) ? q : pl;
+                    flat |= (d == 0) & (e < 0);
+                }
             }
+            if (ph < h) h = ph;
+            if (pl > lw) lw = pl;
+            if (flat) h = -INFINITY;
         }
-        if (ph < h) h = ph;
-        if (pl > lw) lw = pl;
-        if (flat) h = -INFINITY;
         double k = ds2[i], hn = hi[i + 1], ln = lo[i + 1];
         double h1 = INFINITY, l1m = -INFINITY;
         for (int j = 0; j < ml; ++j) {
@@ -115,7 +156,8 @@ def _kernel() -> Any:
     if lib is None:
         return None
     lib.topp_backward.restype = ctypes.c_int
-    lib.topp_backward.argtypes = [ctypes.c_int] * 3 + [_F64] * 7 + [_U8, ctypes.c_double, _F64, _F64]
+    lib.topp_backward.argtypes = ([ctypes.c_int] * 3 + [_F64] * 7 + [_U8, ctypes.c_double, ctypes.c_int]
+                                  + [_F64, _F64])
     lib.topp_forward.restype = None
     lib.topp_forward.argtypes = [ctypes.c_int] * 2 + [_F64] * 5 + [_F64]
     return lib
@@ -159,9 +201,70 @@ def pair_bounds(r0: NDArray, r1: NDArray, l0: NDArray, l1: NDArray) -> tuple[NDA
     return hi, lo, flat.reshape(d.shape[0], -1).any(axis=1)
 
 
+def newton_bounds(r0: NDArray, r1: NDArray, l0: NDArray, l1: NDArray, hi0: NDArray,
+                  lo0: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+    """The x-interval of :func:`pair_bounds` within ``[lo0, hi0]``, by Newton's method (numpy reference).
+
+    On each row, ``g(x) = min_m (r0 + r1 x) - max_j (l0 + l1 x)`` is concave and piecewise
+    linear, and the interval is where ``g >= 0``. From ``hi0`` leftwards (and from ``lo0``
+    rightwards), a violated x steps to the crossing of its most violated pair of lines (the
+    tangent of g there); this ends at the interval's end after as many steps as g has pieces
+    on the way. The kernel performs the same operations in the same order.
+
+    Parameters
+    ----------
+    r0, r1 : ndarray, shape (n, mu)
+        Upper lines ``u <= r0 + r1 x``.
+    l0, l1 : ndarray, shape (n, ml)
+        Lower lines ``u >= l0 + l1 x``.
+    hi0, lo0 : ndarray, shape (n,)
+        Bounds of x besides the lines.
+
+    Returns
+    -------
+    hi, lo : ndarray, shape (n,)
+        ``min(hi0, hi)`` and ``max(lo0, lo)`` of :func:`pair_bounds` (equal up to rounding)
+        on the rows where ``ok``.
+    ok : ndarray of bool, shape (n,)
+        False where the iteration cannot conclude: an end not finite, the most violated pair
+        not crossing on that side (the set is then empty, or a pair is parallel), or
+        :data:`NEWTON_STEPS` steps. Those rows need :func:`pair_bounds`.
+    """
+    ok = np.isfinite(hi0) & np.isfinite(lo0)
+    if r0.shape[1] == 0 or l0.shape[1] == 0:  # no pair of lines: every x is admissible
+        return np.asarray(hi0, dtype=float).copy(), np.asarray(lo0, dtype=float).copy(), ok
+    out = []
+    for x0, leftwards in ((hi0, True), (lo0, False)):
+        x = np.where(ok, x0, 0.0).astype(float)
+        todo = ok.copy()
+        for _ in range(NEWTON_STEPS):
+            rows = np.flatnonzero(todo)
+            if rows.size == 0:
+                break
+            xr = x[rows]
+            up = r0[rows] + r1[rows] * xr[:, None]
+            low = l0[rows] + l1[rows] * xr[:, None]
+            ms = np.argmin(up, axis=1)  # the first of equal values, as the kernel
+            js = np.argmax(low, axis=1)
+            at = np.arange(rows.size)
+            violated = low[at, js] > up[at, ms]
+            d = l1[rows, js] - r1[rows, ms]
+            e = r0[rows, ms] - l0[rows, js]
+            crosses = (d > 0) if leftwards else (d < 0)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                q = e / np.where(crosses, d, 1.0)
+            moves = violated & crosses & ((q < xr) if leftwards else (q > xr))
+            ok[rows[violated & ~crosses]] = False
+            todo[rows[~moves]] = False
+            x[rows[moves]] = q[moves]
+        ok &= ~todo  # rows still moving after NEWTON_STEPS steps
+        out.append(x)
+    return out[0], out[1], ok
+
+
 def controllable_sets(r0: NDArray, r1: NDArray, l0: NDArray, l1: NDArray, hi0: NDArray, lo0: NDArray,
                       ds2: NDArray, is_stop: NDArray, hi_end: float, tol: float, *,
-                      kernel: bool | None = None) -> tuple[NDArray, NDArray, int]:
+                      kernel: bool | None = None, exhaustive: bool = False) -> tuple[NDArray, NDArray, int]:
     """The backward pass: controllable sets ``[lo_i, hi_i]`` of x = sd^2 at every grid point.
 
     Parameters
@@ -183,6 +286,11 @@ def controllable_sets(r0: NDArray, r1: NDArray, l0: NDArray, l1: NDArray, hi0: N
         Tolerance of the emptiness test ``hi >= lo - tol``.
     kernel : bool, optional
         Use the compiled kernel (default: when available) or the numpy reference.
+    exhaustive : bool, optional
+        Find every interval's static bounds from the crossings of all its pairs of lines
+        (:func:`pair_bounds`, ``mu x ml`` divisions) instead of :func:`newton_bounds` (the
+        default, a few passes over the lines, and :func:`pair_bounds` where it cannot
+        conclude). Both give the same bounds up to rounding.
 
     Returns
     -------
@@ -200,12 +308,20 @@ def controllable_sets(r0: NDArray, r1: NDArray, l0: NDArray, l1: NDArray, hi0: N
     if use:
         arrays = [np.ascontiguousarray(a, dtype=float) for a in (r0, r1, l0, l1, hi0, lo0, ds2)]
         fail = _kernel().topp_backward(n, r0.shape[1], l0.shape[1], *arrays,
-                                       np.ascontiguousarray(is_stop, dtype=np.uint8), float(tol), hi, lo)
+                                       np.ascontiguousarray(is_stop, dtype=np.uint8), float(tol), int(exhaustive),
+                                       hi, lo)
         return hi, lo, int(fail)
-    p_hi, p_lo, flat = pair_bounds(r0, r1, l0, l1)
-    hi_static = np.minimum(hi0, p_hi)
-    lo_static = np.maximum(lo0, p_lo)
-    hi_static[flat] = -np.inf
+    hi0 = np.asarray(hi0, dtype=float)
+    lo0 = np.asarray(lo0, dtype=float)
+    if exhaustive:
+        hi_static, lo_static, ok = hi0.copy(), lo0.copy(), np.zeros(n, dtype=bool)
+    else:
+        hi_static, lo_static, ok = newton_bounds(r0, r1, l0, l1, hi0, lo0)
+    rest = np.flatnonzero(~ok)
+    if rest.size:
+        p_hi, p_lo, flat = pair_bounds(r0[rest], r1[rest], l0[rest], l1[rest])
+        hi_static[rest] = np.where(flat, -np.inf, np.minimum(hi0[rest], p_hi))
+        lo_static[rest] = np.maximum(lo0[rest], p_lo)
     for i in range(n - 1, -1, -1):
         k = ds2[i]
         d1 = k * l1[i] + 1.0  # static lower lines vs the dynamic upper line u <= (hi' - x)/k

@@ -108,3 +108,74 @@ def test_pair_bounds_against_a_brute_force_projection(seed: int) -> None:
         # the projection of the polygon on x, to the grid's resolution
         assert min(hi[i], 20.0) == pytest.approx(ok.max(), abs=step)
         assert max(lo[i], -20.0) == pytest.approx(ok.min(), abs=step)
+
+
+@pytest.mark.parametrize("kernel", [True, False], ids=["kernel", "numpy"])
+@pytest.mark.parametrize("kind", ["norm", "axis", "tangential"])
+def test_newton_static_bounds_equal_the_exhaustive_crossings(kind: str, kernel: bool) -> None:
+    """The default static bounds (Newton on the lines) against every pair's crossing (the previous method).
+
+    Both find the same vertex of each interval's polygon by the same division, so they agree to
+    rounding: sets and the forward pass's x to 1e-12 relative, the duration to 1e-12 relative.
+    """
+    if kernel and not R.kernel_available():
+        pytest.skip("no C compiler")
+    model = DeltaModel()
+    for limits in (T.Limits(7.5, 15.0, 25.0, 3.5), T.Limits(1.0, 60.0, 8.0, 0.3)):
+        for scheme in ("interpolation", "collocation"):
+            pc = T.path_constraints(paper_path(), model, limits, kind, n=500, scheme=scheme)
+            r0, r1, l0, l1, xb_hi, xb_lo, _ = T._lines(pc.A, pc.B, pc.C, limits.a_max, 1.0)
+            r0, r1, l0, l1 = T._compact(r0, r1, l0, l1)
+            stop = np.zeros(pc.s.size, dtype=bool)
+            stop[pc.stops] = True
+            args = (r0, r1, l0, l1, np.minimum(pc.x_hi[:-1], xb_hi), np.maximum(xb_lo, 0.0), 2 * np.diff(pc.s),
+                    stop, float(pc.x_hi[-1]), 1e-12)
+            *_, ok = R.newton_bounds(*args[:6])
+            assert ok.all()  # no interval of the paper path needs the exhaustive fallback
+            hi_n, lo_n, f_n = R.controllable_sets(*args, kernel=kernel)
+            hi_e, lo_e, f_e = R.controllable_sets(*args, kernel=kernel, exhaustive=True)
+            assert f_n == f_e == -1
+            scale = float(np.max(hi_e))
+            np.testing.assert_allclose(hi_n, hi_e, rtol=1e-12, atol=1e-12 * scale)
+            np.testing.assert_allclose(lo_n, lo_e, rtol=1e-12, atol=1e-12 * scale)
+            x_n = R.forward_pass(r0, r1, hi_n, lo_n, args[6], kernel=kernel)
+            x_e = R.forward_pass(r0, r1, hi_e, lo_e, args[6], kernel=kernel)
+            np.testing.assert_allclose(x_n, x_e, rtol=1e-12, atol=1e-12 * scale)
+            t_n = T.NodeTiming(pc.s, x_n).duration
+            assert t_n == pytest.approx(T.NodeTiming(pc.s, x_e).duration, rel=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_newton_static_bounds_on_random_lines(seed: int) -> None:
+    """On random line sets (empty sets included) Newton's bounds equal the pairwise ones within
+    1e-12 (relative) where it concludes, and it hands the other rows to the exhaustive method."""
+    rng = np.random.default_rng(200 + seed)
+    r0, r1, l0, l1, hi0, lo0, *_ = _random_problem(rng, 300, 6, 5)
+    raised = rng.random(300) < 0.4  # lower lines raised: on some rows the set is empty, on some not
+    l0 = l0 + np.where(raised, rng.uniform(0.0, 4.0, 300), 0.0)[:, None]
+    hi, lo, ok = R.newton_bounds(r0, r1, l0, l1, hi0, lo0)
+    p_hi, p_lo, flat = R.pair_bounds(r0, r1, l0, l1)
+    ref_hi, ref_lo = np.minimum(hi0, p_hi), np.maximum(lo0, p_lo)
+    nonempty = (ref_hi >= ref_lo) & ~flat
+    assert 10 < nonempty.sum() < 290  # both kinds of row occur
+    assert ok[nonempty].all()  # where the set is not empty Newton concludes
+    np.testing.assert_allclose(hi[ok], ref_hi[ok], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(lo[ok], ref_lo[ok], rtol=1e-12, atol=1e-12)
+    assert not ok[~nonempty].any() or np.all(hi[ok & ~nonempty] < lo[ok & ~nonempty])
+
+
+@needs_kernel
+@pytest.mark.parametrize("seed", range(3))
+def test_kernel_equals_numpy_where_newton_hands_over(seed: int) -> None:
+    """Rows Newton cannot conclude (empty sets) go to the exhaustive crossings in both, identically (tolerance 0)."""
+    rng = np.random.default_rng(300 + seed)
+    r0, r1, l0, l1, hi0, lo0, ds2, stop, hi_end, tol = _random_problem(rng, 100, 6, 5)
+    l0 = l0.copy()
+    l0[50:] += 2.5  # the sets at the end are empty or nearly so
+    args = (r0, r1, l0, l1, hi0, lo0, ds2, stop, hi_end, tol)
+    assert not R.newton_bounds(r0, r1, l0, l1, hi0, lo0)[2].all()
+    hi_k, lo_k, f_k = R.controllable_sets(*args, kernel=True)
+    hi_n, lo_n, f_n = R.controllable_sets(*args, kernel=False)
+    assert f_k == f_n >= 0
+    np.testing.assert_array_equal(hi_k[f_k:], hi_n[f_n:])
+    np.testing.assert_array_equal(lo_k[f_k:], lo_n[f_n:])

@@ -495,36 +495,47 @@ def _node_terms(path: CompositePath, model: Any, s: NDArray[np.float64], side: s
 
 
 def _rows(terms: dict[str, NDArray[np.float64]], limits: Limits, kind: str) -> tuple[NDArray, NDArray, NDArray, list[ConstraintRow]]:
-    """(A, B, C, rows) at each grid point of the acceleration and torque limits."""
+    """(A, B, C, rows) at each grid point of the acceleration and torque limits.
+
+    Each row is filled in place (no list of columns to stack); the entries are the same
+    products as written row by row: ``sgn * ps_k``, ``sin(phi) * kappa``, ``tau_max - sgn * G_i``.
+    """
     n = terms["p"].shape[0]
     ps, pss = terms["ps"], terms["pss"]
-    A, B, C = [], [], []
-    rows: list[ConstraintRow] = []
     amax = limits.a_max
+    torque = math.isfinite(limits.torque)
+    rows: list[ConstraintRow] = []
     if kind == "tangential":
-        for sgn in (1.0, -1.0):
-            A.append(np.full(n, sgn)); B.append(np.zeros(n)); C.append(np.full(n, amax))
-            rows.append(ConstraintRow("tangential", sign=int(sgn)))
+        rows += [ConstraintRow("tangential", sign=1), ConstraintRow("tangential", sign=-1)]
     elif kind == "axis":
-        for k, ax in enumerate("xyz"):
-            for sgn in (1.0, -1.0):
-                A.append(sgn * ps[:, k]); B.append(sgn * pss[:, k]); C.append(np.full(n, amax))
-                rows.append(ConstraintRow("axis", ax, int(sgn)))
+        rows += [ConstraintRow("axis", ax, sgn) for ax in "xyz" for sgn in (1, -1)]
+    else:
+        rows += [ConstraintRow("norm")] * (NORM_POLYGON_VERTICES // 2)
+    k = len(rows)
+    if torque:
+        rows += [ConstraintRow("torque", str(i + 1), sgn) for i in range(3) for sgn in (1, -1)]
+    m = len(rows)
+    A, B, C = np.empty((n, m)), np.empty((n, m)), np.empty((n, m))
+    C[:, :k] = amax
+    if kind == "tangential":
+        A[:, 0], A[:, 1] = 1.0, -1.0
+        B[:, :2] = 0.0
+    elif kind == "axis":
+        A[:, 0:6:2], A[:, 1:6:2] = ps, -ps
+        B[:, 0:6:2], B[:, 1:6:2] = pss, -pss
     else:  # norm: inscribed polygon of the disc u^2 + (kappa x)^2 <= a_max^2, w = kappa x >= 0
         kappa = np.linalg.norm(pss, axis=1)
         K = NORM_POLYGON_VERTICES
-        for j in range(K // 2):
-            phi = (2 * j + 1) * math.pi / K
-            A.append(np.full(n, math.cos(phi))); B.append(math.sin(phi) * kappa)
-            C.append(np.full(n, amax * math.cos(math.pi / K)))
-            rows.append(ConstraintRow("norm"))
-    if math.isfinite(limits.torque):
-        for i in range(3):
-            for sgn in (1.0, -1.0):
-                A.append(sgn * terms["a_tau"][:, i]); B.append(sgn * terms["b_tau"][:, i])
-                C.append(limits.torque - sgn * terms["g"][:, i])
-                rows.append(ConstraintRow("torque", str(i + 1), int(sgn)))
-    return np.column_stack(A), np.column_stack(B), np.column_stack(C), rows
+        phi = [(2 * j + 1) * math.pi / K for j in range(K // 2)]
+        A[:, :k] = np.array([math.cos(f) for f in phi])
+        B[:, :k] = kappa[:, None] * np.array([math.sin(f) for f in phi])
+        C[:, :k] = amax * math.cos(math.pi / K)
+    if torque:
+        a_tau, b_tau, g = terms["a_tau"], terms["b_tau"], terms["g"]
+        A[:, k::2], A[:, k + 1::2] = a_tau, -a_tau
+        B[:, k::2], B[:, k + 1::2] = b_tau, -b_tau
+        C[:, k::2], C[:, k + 1::2] = limits.torque - g, limits.torque + g
+    return A, B, C, rows
 
 
 def _x_bounds(terms: dict[str, NDArray[np.float64]], limits: Limits) -> tuple[NDArray, NDArray]:
@@ -578,24 +589,33 @@ def path_constraints(path: CompositePath, model: Any, limits: Limits, accel_limi
         raise ConfigError("the grid must be increasing with at least 2 points")
     _check_workspace(path, model)
     right = _node_terms(path, model, sg, "right")
-    bidx = np.flatnonzero(np.isin(sg, path.breaks[1:-1]))
-    left = {k: v.copy() for k, v in right.items()}
-    if bidx.size:
-        lt = _node_terms(path, model, sg[bidx], "left")
-        for k in left:
-            left[k][bidx] = lt[k]
     Ar, Br, Cr, rows = _rows(right, limits, kind)
-    xr, xr_lab = _x_bounds(right, limits)
-    xl, xl_lab = _x_bounds(left, limits)
-    x_hi = np.minimum(xr, xl)
-    x_lab = np.where(xr <= xl, xr_lab, xl_lab)
+    x_hi, x_lab = _x_bounds(right, limits)
+    # The left-sided terms differ from the right-sided ones at the junctions only (p'' jumps
+    # there): every row is a function of its point's terms, so they are evaluated there alone.
+    bidx = np.flatnonzero(np.isin(sg, path.breaks[1:-1]))
+    left_rows = None
+    if bidx.size:
+        left = _node_terms(path, model, sg[bidx], "left")
+        xl, xl_lab = _x_bounds(left, limits)
+        right_binds = x_hi[bidx] <= xl
+        x_lab[bidx] = np.where(right_binds, x_lab[bidx], xl_lab)
+        x_hi[bidx] = np.minimum(x_hi[bidx], xl)
+        left_rows = _rows(left, limits, kind)[:3]
     A, B, C = Ar[:-1], Br[:-1], Cr[:-1]
     if scheme == "interpolation":
-        Al, Bl, Cl, _ = _rows(left, limits, kind)
+        # the rows of point i + 1 (left-sided) imposed on u_i through x_{i+1} = x_i + 2 ds u_i
+        n1, m = A.shape
         two_ds = 2.0 * np.diff(sg)[:, None]
-        A = np.hstack([A, Al[1:] + two_ds * Bl[1:]])
-        B = np.hstack([B, Bl[1:]])
-        C = np.hstack([C, Cl[1:]])
+        A2, B2, C2 = np.empty((n1, 2 * m)), np.empty((n1, 2 * m)), np.empty((n1, 2 * m))
+        A2[:, :m], B2[:, :m], C2[:, :m] = A, B, C
+        Bl, Cl = B2[:, m:], C2[:, m:]
+        Bl[:], Cl[:] = Br[1:], Cr[1:]
+        Al = Ar[1:].copy()
+        if left_rows is not None:
+            Al[bidx - 1], Bl[bidx - 1], Cl[bidx - 1] = left_rows
+        A2[:, m:] = Al + two_ds * Bl
+        A, B, C = A2, B2, C2
         rows = rows + [dataclasses.replace(r, at_end=True) for r in rows]
     stops = np.flatnonzero(np.isin(sg, path.stops))
     return PathConstraints(sg, A, B, C, x_hi, tuple(rows), x_lab, stops, right["g"], right["q"], limits.torque,

@@ -8,8 +8,12 @@ toppra gets two set-ups (see benchmarks/toppra_peer.py): ``best`` (the constrain
 computed in one batch by our compiled path terms, a toppra LinearConstraint, toppra's own
 interpolation scheme and interpolator, Seidel's solver) and ``callbacks`` (toppra calls our
 model point by point: the previous set-up, timed at N = 1000 for case 1 only, it takes
-seconds). Every time includes the assembly of the constraint arrays. Each solve runs once
-to warm up, then the best of ``--repeat`` is printed.
+seconds). Every time includes the assembly of the constraint arrays. Ours and toppra's best
+are timed the same way (``_common.paired_medians``): after a warm-up, ``--repeat`` samples of
+each, alternating between the two, each sample the mean of as many consecutive calls as fill
+``--sample-ms``; the time printed is the median of the samples, for both. (A solve takes
+5-300 ms, one scheduler slice or a few: single calls, and the best of three of them, are at
+the mercy of the other jobs on a 2-core machine.)
 
 Goal (issue 16): ours <= 0.5 x toppra's best at N = 1000 and N = 4000 (every row), and on
 the same discretisation (collocation) the durations equal to 1e-6 (relative) to its exact
@@ -17,7 +21,7 @@ solution. The reference for that is toppra with its forward-pass safeguard TINY 
 1e-8 to 1e-12: as it is, toppra loses up to 1e-8 per step on purpose (~3e-6 at N = 4000);
 both comparisons are printed.
 
-Run: .venv/bin/python benchmarks/bench_trajectory.py [--repeat 5]
+Run: .venv/bin/python benchmarks/bench_trajectory.py [--repeat 5] [--sample-ms 50]
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ from __future__ import annotations
 import argparse
 import os
 
-from _common import best_of, verdict
+from _common import best_of, paired_medians, verdict
 from toppra_peer import toppra_time_optimal
 
 from delta_ctrl.model import DeltaModel
@@ -38,13 +42,14 @@ SAME = 1e-6
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--repeat", type=int, default=5, help="samples of each side (median printed)")
+    ap.add_argument("--sample-ms", type=float, default=50.0, help="least duration of one sample [ms]")
     args = ap.parse_args()
     model = DeltaModel()
     path = paper_path()
     sets = {"case 1": Limits(7.5, 15.0, 25.0, 3.5), "stress": Limits(1.0, 60.0, 8.0, 0.3)}
-    print(f"paper path, best of {args.repeat} after a warm-up (load average {os.getloadavg()[0]:.2f} "
-          f"on {os.cpu_count()} cores)\n")
+    print(f"paper path, median of {args.repeat} interleaved samples of >= {args.sample_ms:g} ms each, both sides "
+          f"alike, after a warm-up (load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores)\n")
     head = (f"{'N':>5} {'limits':7} {'accel':10} {'scheme':13} {'ours ms':>8} {'best ms':>8} {'ratio':>6} "
             f"{'callb. ms':>9} {'T ours [s]':>11} {'T best-ours':>11} {'(tiny 1e-12)':>12}")
     print(head)
@@ -62,10 +67,8 @@ def main() -> None:
                     def best():
                         return toppra_time_optimal(path, model, lim, kind, s, scheme=scheme, setup="batch")
 
-                    ours()
-                    best()
-                    t_ours, o = best_of(ours, args.repeat)
-                    t_best, b = best_of(best, args.repeat)
+                    t, res = paired_medians({"ours": ours, "best": best}, args.repeat, args.sample_ms / 1e3)
+                    (t_ours, o), (t_best, b) = (t["ours"], res["ours"]), (t["best"], res["best"])
                     cb = ""
                     if n == 1000 and name == "case 1" and kind != "norm":
                         t_cb, _ = best_of(lambda: toppra_time_optimal(path, model, lim, kind, s, scheme=scheme,
@@ -84,6 +87,7 @@ def main() -> None:
     print("\nT best-ours: relative difference of the durations, toppra's best set-up as it is and with its "
           "forward-pass safeguard TINY lowered from 1e-8 to 1e-12\n(interpolation: toppra's scheme sees one side "
           "of each junction, ours both; see toppra_peer.py)")
+    print(f"load average at the end {os.getloadavg()[0]:.2f}")
     for n, r in worst.items():
         print(f"goal ours <= {GOAL} x toppra's best at N = {n}: worst ratio {r:.3f} -> {verdict(GOAL / r, 1.0)}")
     # The goal compares our duration with the exact solution of the same discretisation. toppra as

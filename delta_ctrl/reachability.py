@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 from .numeric import compile_c, jit_enabled
 
-__all__ = ["controllable_sets", "forward_pass", "pair_bounds", "newton_bounds", "kernel_available", "NEWTON_STEPS"]
+__all__ = ["rows_to_lines", "compact_lines", "split_rows", "controllable_sets", "forward_pass", "pair_bounds", "newton_bounds", "kernel_available", "NEWTON_STEPS"]
 
 #: Steps of the static bounds' Newton iteration before it hands a row to :func:`pair_bounds`.
 NEWTON_STEPS: int = 32
@@ -36,6 +36,56 @@ NEWTON_STEPS: int = 32
 _SOURCE = f"#define NEWTON_STEPS {NEWTON_STEPS}\n" + r"""
 #include <math.h>
 #include <stddef.h>
+
+/* The rows a u + b x <= c of n intervals (n x m, C-ordered) as lines, in two passes (as the
+   numpy reference rows_to_lines and compact_lines, operation for operation). Pass 1: which
+   entries have u (|a| > 1e-12 of the row's magnitude), the bounds on x of the rows without u,
+   the rows violated whatever the motion, and which columns are ever a finite upper (lower) line. */
+void topp_classify(int n, int m, const double *A, const double *B, const double *C, double us, double xs,
+                   unsigned char *col_up, unsigned char *col_low, double *xb_hi, double *xb_lo,
+                   unsigned char *bad)
+{
+    for (int j = 0; j < m; ++j) col_up[j] = col_low[j] = 0;
+    for (int i = 0; i < n; ++i) {
+        const double *a = A + (size_t)i * m, *b = B + (size_t)i * m, *c = C + (size_t)i * m;
+        double h = INFINITY, l = -INFINITY;
+        unsigned char bd = 0;
+        for (int j = 0; j < m; ++j) {
+            double mag = fabs(a[j]) * us + fabs(b[j]) * xs + fabs(c[j]);
+            int pos = a[j] > 1e-12 * mag, neg = a[j] < -1e-12 * mag;
+            if (pos) { if (isfinite(c[j] / a[j])) col_up[j] = 1; }
+            else if (neg) { if (isfinite(c[j] / a[j])) col_low[j] = 1; }
+            else if (b[j] > 0) { double q = c[j] / b[j]; if (q < h) h = q; }
+            else if (b[j] < 0) { double q = c[j] / b[j]; if (q > l) l = q; }
+            else if (b[j] == 0 && c[j] < 0) bd = 1;
+        }
+        xb_hi[i] = h; xb_lo[i] = l; bad[i] = bd;
+    }
+}
+
+/* Pass 2: the upper lines u <= r0 + r1 x of the kept columns up[0..mu) and the lower lines
+   u >= l0 + l1 x of low[0..ml) (an entry that is not such a line: +-inf, slope 0). */
+void topp_split(int n, int m, const double *A, const double *B, const double *C, double us, double xs,
+                int mu, const int *up, int ml, const int *low, double *r0, double *r1, double *l0, double *l1)
+{
+    for (int i = 0; i < n; ++i) {
+        const double *a = A + (size_t)i * m, *b = B + (size_t)i * m, *c = C + (size_t)i * m;
+        for (int k = 0; k < mu; ++k) {
+            int j = up[k];
+            double mag = fabs(a[j]) * us + fabs(b[j]) * xs + fabs(c[j]);
+            int pos = a[j] > 1e-12 * mag;
+            r0[(size_t)i * mu + k] = pos ? c[j] / a[j] : INFINITY;
+            r1[(size_t)i * mu + k] = pos ? -b[j] / a[j] : 0.0;
+        }
+        for (int k = 0; k < ml; ++k) {
+            int j = low[k];
+            double mag = fabs(a[j]) * us + fabs(b[j]) * xs + fabs(c[j]);
+            int neg = a[j] < -1e-12 * mag;
+            l0[(size_t)i * ml + k] = neg ? c[j] / a[j] : -INFINITY;
+            l1[(size_t)i * ml + k] = neg ? -b[j] / a[j] : 0.0;
+        }
+    }
+}
 
 /* The static bounds of one interval: the x-interval where every lower line lies below every
    upper line, within [lo0, hi0]. Newton's method on the concave g(x) = min_m r_m(x) -
@@ -148,6 +198,7 @@ void topp_forward(int n, int mu, const double *r0, const double *r1, const doubl
 
 _F64 = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
 _U8 = np.ctypeslib.ndpointer(dtype=np.uint8, flags="C_CONTIGUOUS")
+_I32 = np.ctypeslib.ndpointer(dtype=np.int32, flags="C_CONTIGUOUS")
 
 
 @functools.lru_cache(maxsize=1)
@@ -158,6 +209,11 @@ def _kernel() -> Any:
     lib.topp_backward.restype = ctypes.c_int
     lib.topp_backward.argtypes = ([ctypes.c_int] * 3 + [_F64] * 7 + [_U8, ctypes.c_double, ctypes.c_int]
                                   + [_F64, _F64])
+    lib.topp_classify.restype = None
+    lib.topp_classify.argtypes = [ctypes.c_int] * 2 + [_F64] * 3 + [ctypes.c_double] * 2 + [_U8, _U8, _F64, _F64, _U8]
+    lib.topp_split.restype = None
+    lib.topp_split.argtypes = ([ctypes.c_int] * 2 + [_F64] * 3 + [ctypes.c_double] * 2
+                               + [ctypes.c_int, _I32, ctypes.c_int, _I32] + [_F64] * 4)
     lib.topp_forward.restype = None
     lib.topp_forward.argtypes = [ctypes.c_int] * 2 + [_F64] * 5 + [_F64]
     return lib
@@ -172,6 +228,111 @@ def kernel_available() -> bool:
         False when the numpy reference runs instead.
     """
     return jit_enabled() and _kernel() is not None
+
+
+def rows_to_lines(A: NDArray, B: NDArray, C: NDArray, u_scale: float,
+                  x_scale: float) -> tuple[NDArray, NDArray, NDArray, NDArray, NDArray, NDArray, NDArray]:
+    """Split rows ``a u + b x <= c`` into upper lines, lower lines and bounds on x (numpy reference).
+
+    An entry limits u when ``|a|`` exceeds 1e-12 of the row's magnitude
+    ``|a| u_scale + |b| x_scale + |c|``: ``u <= r0 + r1 x`` for a > 0, ``u >= l0 + l1 x`` for
+    a < 0 (``r0 = c/a``, ``r1 = -b/a``); any other entry bounds x (``x <= c/b`` for b > 0,
+    ``x >= c/b`` for b < 0) or, with b = 0 and c < 0, cannot be met.
+
+    Parameters
+    ----------
+    A, B, C : ndarray, shape (n, m)
+        The rows of the n intervals.
+    u_scale, x_scale : float
+        Typical magnitudes of u and x [m/s^2, m^2/s^2].
+
+    Returns
+    -------
+    r0, r1 : ndarray, shape (n, m)
+        Upper lines (``+inf``, slope 0 where an entry is none).
+    l0, l1 : ndarray, shape (n, m)
+        Lower lines (``-inf``, slope 0 where an entry is none).
+    xb_hi, xb_lo : ndarray, shape (n,)
+        Bounds on x from the entries without u (``inf``/``-inf`` if none).
+    bad : ndarray of bool, shape (n, m)
+        Entries violated whatever the motion.
+    """
+    mag = np.abs(A) * u_scale + np.abs(B) * x_scale + np.abs(C)
+    pos = A > 1e-12 * mag
+    neg = A < -1e-12 * mag
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r0 = np.where(pos, C / A, np.inf)
+        r1 = np.where(pos, -B / A, 0.0)
+        l0 = np.where(neg, C / A, -np.inf)
+        l1 = np.where(neg, -B / A, 0.0)
+        zero = ~(pos | neg)
+        xb_hi = np.where(zero & (B > 0), C / np.where(B > 0, B, 1.0), np.inf).min(axis=1)
+        xb_lo = np.where(zero & (B < 0), C / np.where(B < 0, B, -1.0), -np.inf).max(axis=1)
+    bad = zero & (B == 0) & (C < 0)
+    return r0, r1, l0, l1, xb_hi, xb_lo, bad
+
+
+def compact_lines(r0: NDArray, r1: NDArray, l0: NDArray, l1: NDArray) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    """Drop the columns that are no finite line at any interval.
+
+    Parameters
+    ----------
+    r0, r1, l0, l1 : ndarray, shape (n, m)
+        Lines of :func:`rows_to_lines`.
+
+    Returns
+    -------
+    r0, r1 : ndarray, shape (n, mu)
+        The upper lines of the columns kept.
+    l0, l1 : ndarray, shape (n, ml)
+        The lower lines of the columns kept.
+    """
+    keep_u = np.isfinite(r0).any(axis=0)
+    keep_l = np.isfinite(l0).any(axis=0)
+    return r0[:, keep_u], r1[:, keep_u], l0[:, keep_l], l1[:, keep_l]
+
+
+def split_rows(A: NDArray, B: NDArray, C: NDArray, u_scale: float, x_scale: float, *,
+               kernel: bool | None = None) -> tuple[NDArray, NDArray, NDArray, NDArray, NDArray, NDArray, NDArray]:
+    """:func:`rows_to_lines` then :func:`compact_lines`, in two passes of the kernel when it is available.
+
+    Parameters
+    ----------
+    A, B, C : ndarray, shape (n, m)
+        The rows of the n intervals.
+    u_scale, x_scale : float
+        Typical magnitudes of u and x [m/s^2, m^2/s^2].
+    kernel : bool, optional
+        Use the compiled kernel (default: when available) or the numpy reference; the
+        results are identical.
+
+    Returns
+    -------
+    r0, r1 : ndarray, shape (n, mu)
+        Upper lines of the columns kept.
+    l0, l1 : ndarray, shape (n, ml)
+        Lower lines of the columns kept.
+    xb_hi, xb_lo : ndarray, shape (n,)
+        Bounds on x from the entries without u.
+    bad : ndarray of bool, shape (n,)
+        Intervals with an entry violated whatever the motion.
+    """
+    use = kernel_available() if kernel is None else kernel
+    if not use:
+        r0, r1, l0, l1, xb_hi, xb_lo, bad = rows_to_lines(A, B, C, u_scale, x_scale)
+        return (*compact_lines(r0, r1, l0, l1), xb_hi, xb_lo, bad.any(axis=1))
+    A, B, C = (np.ascontiguousarray(a, dtype=float) for a in (A, B, C))
+    n, m = A.shape
+    col_up, col_low, bad = np.empty(m, np.uint8), np.empty(m, np.uint8), np.empty(n, np.uint8)
+    xb_hi, xb_lo = np.empty(n), np.empty(n)
+    lib = _kernel()
+    lib.topp_classify(n, m, A, B, C, float(u_scale), float(x_scale), col_up, col_low, xb_hi, xb_lo, bad)
+    up = np.flatnonzero(col_up).astype(np.int32)
+    low = np.flatnonzero(col_low).astype(np.int32)
+    r0, r1 = np.empty((n, up.size)), np.empty((n, up.size))
+    l0, l1 = np.empty((n, low.size)), np.empty((n, low.size))
+    lib.topp_split(n, m, A, B, C, float(u_scale), float(x_scale), up.size, up, low.size, low, r0, r1, l0, l1)
+    return r0, r1, l0, l1, xb_hi, xb_lo, bad.astype(bool)
 
 
 def pair_bounds(r0: NDArray, r1: NDArray, l0: NDArray, l1: NDArray) -> tuple[NDArray, NDArray, NDArray]:

@@ -40,7 +40,7 @@ from .config import LIMIT_OPTIONS, check_positive, check_range, check_work, work
 from .errors import ConfigError, InfeasibleLimitsError, LimitError
 from .numeric import MAP_THREADS, compile_functions, evaluate_dense, run_solver
 from .paths import CompositePath
-from .reachability import controllable_sets, forward_pass
+from .reachability import compact_lines, controllable_sets, forward_pass, rows_to_lines, split_rows
 
 __all__ = [
     "ACCEL_LIMIT_KINDS",
@@ -623,28 +623,9 @@ def path_constraints(path: CompositePath, model: Any, limits: Limits, accel_limi
 
 
 # ---------------------------------------------------------------------- reachability
-def _lines(A: NDArray, B: NDArray, C: NDArray, u_scale: float, x_scale: float):
-    """Split rows a u + b x <= c into upper lines u <= r0 + r1 x, lower lines u >= l0 + l1 x, x-bounds."""
-    mag = np.abs(A) * u_scale + np.abs(B) * x_scale + np.abs(C)
-    pos = A > 1e-12 * mag
-    neg = A < -1e-12 * mag
-    with np.errstate(divide="ignore", invalid="ignore"):
-        r0 = np.where(pos, C / A, np.inf)
-        r1 = np.where(pos, -B / A, 0.0)
-        l0 = np.where(neg, C / A, -np.inf)
-        l1 = np.where(neg, -B / A, 0.0)
-        zero = ~(pos | neg)
-        xb_hi = np.where(zero & (B > 0), C / np.where(B > 0, B, 1.0), np.inf).min(axis=1)
-        xb_lo = np.where(zero & (B < 0), C / np.where(B < 0, B, -1.0), -np.inf).max(axis=1)
-    bad = zero & (B == 0) & (C < 0)
-    return r0, r1, l0, l1, xb_hi, xb_lo, bad
-
-
-def _compact(r0, r1, l0, l1):
-    """Drop the columns that are inactive at every grid point."""
-    keep_u = np.isfinite(r0).any(axis=0)
-    keep_l = np.isfinite(l0).any(axis=0)
-    return r0[:, keep_u], r1[:, keep_u], l0[:, keep_l], l1[:, keep_l]
+#: The numpy references of the kernel's line split (kept under these names for the tests).
+_lines = rows_to_lines
+_compact = compact_lines
 
 
 def time_optimal(path: CompositePath, model: Any, limits: Limits, accel_limit: str = "norm", n: int = 1000,
@@ -697,10 +678,9 @@ def time_optimal(path: CompositePath, model: Any, limits: Limits, accel_limit: s
     N = sg.size
     ds2 = 2.0 * np.diff(sg)
     x_scale = float(np.max(pc.x_hi[np.isfinite(pc.x_hi)], initial=1.0))
-    r0, r1, l0, l1, xb_hi, xb_lo, bad = _lines(pc.A, pc.B, pc.C, limits.a_max, x_scale)
-    r0, r1, l0, l1 = _compact(r0, r1, l0, l1)
+    r0, r1, l0, l1, xb_hi, xb_lo, bad = split_rows(pc.A, pc.B, pc.C, limits.a_max, x_scale)
     if bad.any():
-        i = int(np.argmax(bad.any(axis=1)))
+        i = int(np.argmax(bad))
         _fail(pc, i, "a limit is violated whatever the motion", path)
     is_stop = np.zeros(N, dtype=bool)
     is_stop[pc.stops] = True

@@ -179,3 +179,40 @@ def test_kernel_equals_numpy_where_newton_hands_over(seed: int) -> None:
     assert f_k == f_n >= 0
     np.testing.assert_array_equal(hi_k[f_k:], hi_n[f_n:])
     np.testing.assert_array_equal(lo_k[f_k:], lo_n[f_n:])
+
+
+@needs_kernel
+@pytest.mark.parametrize("kind", ["norm", "axis", "tangential"])
+def test_kernel_split_of_the_rows_equals_numpy(kind: str) -> None:
+    """The kernel's two passes over the rows give the numpy reference's lines exactly (tolerance 0)."""
+    model = DeltaModel()
+    for limits in (T.Limits(7.5, 15.0, 25.0, 3.5), T.Limits(1.0, 60.0, 8.0, 0.3)):
+        for scheme in ("interpolation", "collocation"):
+            pc = T.path_constraints(paper_path(), model, limits, kind, n=400, scheme=scheme)
+            k = R.split_rows(pc.A, pc.B, pc.C, limits.a_max, 2.0, kernel=True)
+            n = R.split_rows(pc.A, pc.B, pc.C, limits.a_max, 2.0, kernel=False)
+            for a, b in zip(k, n):
+                assert a.shape == b.shape
+                np.testing.assert_array_equal(a, b)
+
+
+@needs_kernel
+def test_kernel_split_of_random_rows_equals_numpy() -> None:
+    """Rows with and without u, bounds on x, violated rows and columns never a line: identical (tolerance 0)."""
+    rng = np.random.default_rng(11)
+    n, m = 300, 9
+    A = rng.normal(size=(n, m))
+    B = rng.normal(size=(n, m))
+    C = rng.normal(size=(n, m))
+    A[rng.random((n, m)) < 0.25] = 0.0  # rows that bound x only (or nothing, or are violated)
+    B[rng.random((n, m)) < 0.1] = 0.0
+    A[:, 3] = -np.abs(A[:, 3]) - 0.1  # a column that is never an upper line
+    A[:, 7] = 0.0  # never a line
+    A[5, 2] = 1e-15  # below the threshold: no u
+    k = R.split_rows(A, B, C, 3.0, 2.0, kernel=True)
+    r = R.split_rows(A, B, C, 3.0, 2.0, kernel=False)
+    assert k[6].any() and not k[6].all()
+    assert k[0].shape[1] < m and k[2].shape[1] < m
+    for a, b in zip(k, r):
+        assert a.shape == b.shape
+        np.testing.assert_array_equal(a, b)

@@ -233,7 +233,8 @@ class SemiEllipse(Segment):
         """The inverse of :meth:`arc_length`: theta(s), relative error below 1e-12.
 
         Newton's method on the monotone S(theta) - s, kept inside a shrinking bracket
-        (a bisection step whenever Newton would leave it).
+        (a bisection step whenever Newton would leave it), from the tabulated guess of
+        :meth:`_theta_guess` (one step suffices there).
 
         Parameters
         ----------
@@ -248,7 +249,7 @@ class SemiEllipse(Segment):
         sa = np.clip(np.atleast_1d(np.asarray(s, dtype=float)), 0.0, self.length)
         lo = np.zeros_like(sa)
         hi = np.full_like(sa, math.pi)
-        th = math.pi * sa / self.length
+        th = self._theta_guess(sa)
         tol = 1e-14 * self.length
         for _ in range(60):
             f = self.arc_length(th) - sa
@@ -257,10 +258,35 @@ class SemiEllipse(Segment):
             lo = np.where(f < 0, th, lo)
             hi = np.where(f > 0, th, hi)
             step = th - f / self._speed(th)
-            th = np.where((step > lo) & (step < hi), step, 0.5 * (lo + hi))
+            th = np.where((step >= lo) & (step <= hi), step, 0.5 * (lo + hi))  # (a point already exact stays)
         else:  # pragma: no cover - the bracketed iteration converges for any a, b > 0
             raise ConfigError("arc-length inversion of the semi-ellipse did not converge")
         return th
+
+    #: Intervals of the table behind :meth:`_theta_guess`.
+    GUESS_INTERVALS = 256
+
+    def _theta_guess(self, sa: NDArray[np.float64]) -> NDArray[np.float64]:
+        """theta(s) from cubic Hermite interpolation of a table of (S(theta_k), theta_k), built once.
+
+        With dtheta/dS = 1/|p'(theta)| at the nodes its error is ~1e-10 rad, so Newton's method
+        in :meth:`theta_of` ends after one step (two evaluations of S instead of about six from
+        the guess pi s / length).
+        """
+        table = self.__dict__.get("_guess_table")
+        if table is None:
+            th_k = np.linspace(0.0, math.pi, self.GUESS_INTERVALS + 1)
+            s_k = self.arc_length(th_k)
+            s_k[-1] = self.length
+            table = self.__dict__["_guess_table"] = (s_k, th_k, 1.0 / self._speed(th_k))
+        s_k, th_k, dth = table
+        k = np.clip(np.searchsorted(s_k, sa, side="right") - 1, 0, s_k.size - 2)
+        h = s_k[k + 1] - s_k[k]
+        t = (sa - s_k[k]) / h
+        t2 = t * t
+        t3 = t2 * t
+        return ((2 * t3 - 3 * t2 + 1) * th_k[k] + (t3 - 2 * t2 + t) * h * dth[k]
+                + (-2 * t3 + 3 * t2) * th_k[k + 1] + (t3 - t2) * h * dth[k + 1])
 
     def evaluate(self, s: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         th = self.theta_of(s)

@@ -41,6 +41,18 @@ def test_arc_length_inversion_relative_error(a: float, b: float, frac: float) ->
     assert abs(float(e.arc_length(th)[0]) - s) <= 1e-9 * e.length  # relative error <= 1e-9 (issue)
 
 
+@pytest.mark.parametrize("a, b", [(0.04, 0.0566), (0.005, 0.2), (0.2, 0.005), (0.1, 0.1)])
+def test_arc_length_inversion_on_a_grid_from_the_tabulated_guess(a: float, b: float) -> None:
+    """theta_of on many points at once (ends included, where the guess is exact) meets its own
+    tolerance, |S(theta(s)) - s| <= 1e-14 length, and is increasing; eccentric ellipses too."""
+    e = SemiEllipse((0, 0, -0.4), (2 * a, 0, -0.4), b)
+    s = np.concatenate([np.linspace(0.0, e.length, 3001), np.random.default_rng(0).uniform(0, e.length, 500)])
+    th = e.theta_of(s)
+    assert np.max(np.abs(e.arc_length(th) - s)) <= 1e-14 * e.length
+    assert th[0] == 0.0 and th[3000] == pytest.approx(math.pi, abs=1e-12)
+    assert np.all(np.diff(th[:3001]) > 0)
+
+
 @pytest.mark.parametrize("seg", [
     SemiEllipse((0, 0, -0.37), (0.08, 0.08, -0.37), 0.03),
     SemiEllipse((0.05, 0, -0.4), (-0.05, 0.02, -0.42), 0.02, up=(0, 1, 0)),

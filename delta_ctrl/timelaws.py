@@ -40,7 +40,7 @@ from .config import LIMIT_OPTIONS, check_positive, check_range, check_work, work
 from .errors import ConfigError, InfeasibleLimitsError, LimitError
 from .numeric import MAP_THREADS, compile_functions, evaluate_dense, run_solver
 from .paths import CompositePath
-from .reachability import compact_lines, controllable_sets, forward_pass, rows_to_lines, split_rows
+from .reachability import compact_lines, controllable_sets, forward_pass, kernel_available, rows_to_lines, split_rows
 
 __all__ = [
     "ACCEL_LIMIT_KINDS",
@@ -451,7 +451,8 @@ class _PathTerms:
         z = ca.DM.zeros(3)
         a_tau = f.inverse_dynamics(q, z, qs) - g
         b_tau = f.inverse_dynamics(q, qs, qss) - g
-        fn = ca.Function("path_terms", [x, ps, pss], [ca.densify(o) for o in (q, qs, qss, a_tau, b_tau, g)])
+        # cse: the two inverse dynamics share M(q), the two solves share J(q) (4067 -> 1536 operations)
+        fn = ca.Function("path_terms", [x, ps, pss], ca.cse([ca.densify(o) for o in (q, qs, qss, a_tau, b_tau, g)]))
         self.function = compile_functions([fn], "delta_ctrl_path_terms")[0] if model.jit else fn
         self._mapped: dict[int, ca.Function] = {}
 
@@ -678,7 +679,8 @@ def time_optimal(path: CompositePath, model: Any, limits: Limits, accel_limit: s
     N = sg.size
     ds2 = 2.0 * np.diff(sg)
     x_scale = float(np.max(pc.x_hi[np.isfinite(pc.x_hi)], initial=1.0))
-    r0, r1, l0, l1, xb_hi, xb_lo, bad = split_rows(pc.A, pc.B, pc.C, limits.a_max, x_scale)
+    kernel = kernel_available()  # (once: it looks for the compiler on PATH)
+    r0, r1, l0, l1, xb_hi, xb_lo, bad = split_rows(pc.A, pc.B, pc.C, limits.a_max, x_scale, kernel=kernel)
     if bad.any():
         i = int(np.argmax(bad))
         _fail(pc, i, "a limit is violated whatever the motion", path)
@@ -686,12 +688,12 @@ def time_optimal(path: CompositePath, model: Any, limits: Limits, accel_limit: s
     is_stop[pc.stops] = True
     tol = 1e-12 * x_scale
     hi, lo, fail = controllable_sets(r0, r1, l0, l1, np.minimum(pc.x_hi[:-1], xb_hi), np.maximum(xb_lo, 0.0),
-                                     ds2, is_stop, float(pc.x_hi[-1]), tol)
+                                     ds2, is_stop, float(pc.x_hi[-1]), tol, kernel=kernel)
     if fail >= 0:
         _fail(pc, fail, "no admissible speed there leads on to the end of the path", path, lo=lo[fail], hi=hi[fail])
     if lo[0] > tol:
         _fail(pc, 0, "the plate cannot start from rest", path, lo=lo[0], hi=hi[0])
-    x = forward_pass(r0, r1, hi, lo, ds2)
+    x = forward_pass(r0, r1, hi, lo, ds2, kernel=kernel)
     t_solved = time.perf_counter()
     info = {
         "grid_points": N, "scheme": scheme, "accel_limit": accel_limit,

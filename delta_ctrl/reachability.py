@@ -5,16 +5,21 @@ are lines in (u, x) = (sdd, sd^2): upper lines ``u <= r0 + r1 x`` and lower line
 ``u >= l0 + l1 x`` (inactive entries are ``+inf``/``-inf`` with slope 0), plus bounds
 ``lo0 <= x <= hi0``. With ``x_{i+1} = x_i + k_i u_i`` (``k_i = 2 (s_{i+1} - s_i)``):
 
+- :func:`split_rows`: the rows ``a u + b x <= c`` of :func:`delta_ctrl.timelaws.path_constraints`
+  as those lines and bounds on x, the columns that are never a line dropped.
 - :func:`controllable_sets` (backward pass): ``K_i = [lo_i, hi_i]``, the projection on x
-  of the polygon of limits at i intersected with ``lo_{i+1} <= x + k u <= hi_{i+1}``, from
-  the crossings of every lower line with every upper line (static) and with the two
-  dynamic lines (exact, no LP solver).
+  of the polygon of limits at i intersected with ``lo_{i+1} <= x + k u <= hi_{i+1}``, exact
+  (no LP solver). The static part, where every lower line lies below every upper line, is
+  found by Newton's method on the concave gap between the envelopes (:func:`newton_bounds`:
+  it ends on the crossing of the active pair of lines, after one to three passes over the
+  lines), with the crossings of every pair (:func:`pair_bounds`, mu x ml divisions) where it
+  cannot conclude; then the crossings with the two dynamic lines.
 - :func:`forward_pass`: from rest, the largest admissible u that stays controllable.
 
-Both are sequential in i, so they run in a small hand-written C kernel compiled once per
-machine (:func:`delta_ctrl.numeric.compile_c`, cached on disk) with IEEE arithmetic as
-written, operation for operation the same as the numpy reference (``kernel=False``), which
-is used when there is no C compiler or ``DELTA_CTRL_JIT=0``.
+All of it runs in a small hand-written C kernel compiled once per machine
+(:func:`delta_ctrl.numeric.compile_c`, cached on disk) with IEEE arithmetic as written,
+operation for operation the same as the numpy reference (``kernel=False``), which is used
+when there is no C compiler or ``DELTA_CTRL_JIT=0``.
 """
 
 from __future__ import annotations
@@ -28,7 +33,8 @@ from numpy.typing import NDArray
 
 from .numeric import compile_c, jit_enabled
 
-__all__ = ["rows_to_lines", "compact_lines", "split_rows", "controllable_sets", "forward_pass", "pair_bounds", "newton_bounds", "kernel_available", "NEWTON_STEPS"]
+__all__ = ["rows_to_lines", "compact_lines", "split_rows", "controllable_sets", "forward_pass", "pair_bounds",
+           "newton_bounds", "kernel_available", "NEWTON_STEPS"]
 
 #: Steps of the static bounds' Newton iteration before it hands a row to :func:`pair_bounds`.
 NEWTON_STEPS: int = 32

@@ -66,6 +66,12 @@ ACCEL_LIMIT_KINDS: tuple[str, ...] = ("tangential", "norm", "axis")
 #: check against the limit of solver seconds (measured on case 1; see the function's notes).
 JERK_SECONDS_PER_PIECE: float = 2e-3
 
+#: Grid size from which the path terms are evaluated on MAP_THREADS threads. Below it one
+#: thread is faster or as fast, and steadier when the other core is busy (2-core machine,
+#: load 4: 0.54/0.60 ms min/median serial against 0.60/0.96 ms on two threads at 1000 points;
+#: at 4000 points 2.1/6.3 against 1.3/3.9 ms).
+PATH_TERMS_THREADED: int = 2048
+
 #: Vertices of the polygon inscribed in the acceleration disc of the ``norm`` limit.
 NORM_POLYGON_VERTICES: int = 48
 
@@ -462,7 +468,8 @@ class _PathTerms:
         n = p.shape[0]
         fn = self._mapped.get(n)
         if fn is None:
-            fn = self._mapped[n] = self.function.map(n, "thread" if n >= 256 else "serial", MAP_THREADS)
+            mode = "thread" if n >= PATH_TERMS_THREADED else "serial"
+            fn = self._mapped[n] = self.function.map(n, mode, MAP_THREADS)
         return [o.T for o in evaluate_dense(fn, [p, ps, pss])]
 
 

@@ -617,12 +617,16 @@ def path_constraints(path: CompositePath, model: Any, limits: Limits, accel_limi
         two_ds = 2.0 * np.diff(sg)[:, None]
         A2, B2, C2 = np.empty((n1, 2 * m)), np.empty((n1, 2 * m)), np.empty((n1, 2 * m))
         A2[:, :m], B2[:, :m], C2[:, :m] = A, B, C
-        Bl, Cl = B2[:, m:], C2[:, m:]
+        Al, Bl, Cl = A2[:, m:], B2[:, m:], C2[:, m:]
         Bl[:], Cl[:] = Br[1:], Cr[1:]
-        Al = Ar[1:].copy()
+        # Al = A(i + 1) + 2 ds B(i + 1), written in place (no temporaries: at N = 4000 these
+        # arrays are MB, and the time goes into moving them)
+        np.multiply(two_ds, Bl, out=Al)
+        np.add(Ar[1:], Al, out=Al)
         if left_rows is not None:
-            Al[bidx - 1], Bl[bidx - 1], Cl[bidx - 1] = left_rows
-        A2[:, m:] = Al + two_ds * Bl
+            j = bidx - 1
+            Bl[j], Cl[j] = left_rows[1], left_rows[2]
+            Al[j] = left_rows[0] + two_ds[j] * left_rows[1]
         A, B, C = A2, B2, C2
         rows = rows + [dataclasses.replace(r, at_end=True) for r in rows]
     stops = np.flatnonzero(np.isin(sg, path.stops))

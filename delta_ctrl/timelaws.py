@@ -40,7 +40,7 @@ from .config import LIMIT_OPTIONS, check_positive, check_range, check_work, work
 from .errors import ConfigError, InfeasibleLimitsError, LimitError
 from .numeric import MAP_THREADS, compile_functions, evaluate_dense, run_solver
 from .paths import CompositePath
-from .reachability import controllable_sets, forward_pass
+from .reachability import compact_lines, controllable_sets, forward_pass, kernel_available, rows_to_lines, split_rows
 
 __all__ = [
     "ACCEL_LIMIT_KINDS",
@@ -65,6 +65,12 @@ ACCEL_LIMIT_KINDS: tuple[str, ...] = ("tangential", "norm", "axis")
 #: Estimated IPOPT wall time per jerk piece of :func:`time_optimal_jerk` [s], for the up-front
 #: check against the limit of solver seconds (measured on case 1; see the function's notes).
 JERK_SECONDS_PER_PIECE: float = 2e-3
+
+#: Grid size from which the path terms are evaluated on MAP_THREADS threads. Below it one
+#: thread is faster or as fast, and steadier when the other core is busy (2-core machine,
+#: load 4: 0.54/0.60 ms min/median serial against 0.60/0.96 ms on two threads at 1000 points;
+#: at 4000 points 2.1/6.3 against 1.3/3.9 ms).
+PATH_TERMS_THREADED: int = 2048
 
 #: Vertices of the polygon inscribed in the acceleration disc of the ``norm`` limit.
 NORM_POLYGON_VERTICES: int = 48
@@ -451,7 +457,8 @@ class _PathTerms:
         z = ca.DM.zeros(3)
         a_tau = f.inverse_dynamics(q, z, qs) - g
         b_tau = f.inverse_dynamics(q, qs, qss) - g
-        fn = ca.Function("path_terms", [x, ps, pss], [ca.densify(o) for o in (q, qs, qss, a_tau, b_tau, g)])
+        # cse: the two inverse dynamics share M(q), the two solves share J(q) (4067 -> 1536 operations)
+        fn = ca.Function("path_terms", [x, ps, pss], ca.cse([ca.densify(o) for o in (q, qs, qss, a_tau, b_tau, g)]))
         self.function = compile_functions([fn], "delta_ctrl_path_terms")[0] if model.jit else fn
         self._mapped: dict[int, ca.Function] = {}
 
@@ -461,7 +468,8 @@ class _PathTerms:
         n = p.shape[0]
         fn = self._mapped.get(n)
         if fn is None:
-            fn = self._mapped[n] = self.function.map(n, "thread" if n >= 256 else "serial", MAP_THREADS)
+            mode = "thread" if n >= PATH_TERMS_THREADED else "serial"
+            fn = self._mapped[n] = self.function.map(n, mode, MAP_THREADS)
         return [o.T for o in evaluate_dense(fn, [p, ps, pss])]
 
 
@@ -495,36 +503,47 @@ def _node_terms(path: CompositePath, model: Any, s: NDArray[np.float64], side: s
 
 
 def _rows(terms: dict[str, NDArray[np.float64]], limits: Limits, kind: str) -> tuple[NDArray, NDArray, NDArray, list[ConstraintRow]]:
-    """(A, B, C, rows) at each grid point of the acceleration and torque limits."""
+    """(A, B, C, rows) at each grid point of the acceleration and torque limits.
+
+    Each row is filled in place (no list of columns to stack); the entries are the same
+    products as written row by row: ``sgn * ps_k``, ``sin(phi) * kappa``, ``tau_max - sgn * G_i``.
+    """
     n = terms["p"].shape[0]
     ps, pss = terms["ps"], terms["pss"]
-    A, B, C = [], [], []
-    rows: list[ConstraintRow] = []
     amax = limits.a_max
+    torque = math.isfinite(limits.torque)
+    rows: list[ConstraintRow] = []
     if kind == "tangential":
-        for sgn in (1.0, -1.0):
-            A.append(np.full(n, sgn)); B.append(np.zeros(n)); C.append(np.full(n, amax))
-            rows.append(ConstraintRow("tangential", sign=int(sgn)))
+        rows += [ConstraintRow("tangential", sign=1), ConstraintRow("tangential", sign=-1)]
     elif kind == "axis":
-        for k, ax in enumerate("xyz"):
-            for sgn in (1.0, -1.0):
-                A.append(sgn * ps[:, k]); B.append(sgn * pss[:, k]); C.append(np.full(n, amax))
-                rows.append(ConstraintRow("axis", ax, int(sgn)))
+        rows += [ConstraintRow("axis", ax, sgn) for ax in "xyz" for sgn in (1, -1)]
+    else:
+        rows += [ConstraintRow("norm")] * (NORM_POLYGON_VERTICES // 2)
+    k = len(rows)
+    if torque:
+        rows += [ConstraintRow("torque", str(i + 1), sgn) for i in range(3) for sgn in (1, -1)]
+    m = len(rows)
+    A, B, C = np.empty((n, m)), np.empty((n, m)), np.empty((n, m))
+    C[:, :k] = amax
+    if kind == "tangential":
+        A[:, 0], A[:, 1] = 1.0, -1.0
+        B[:, :2] = 0.0
+    elif kind == "axis":
+        A[:, 0:6:2], A[:, 1:6:2] = ps, -ps
+        B[:, 0:6:2], B[:, 1:6:2] = pss, -pss
     else:  # norm: inscribed polygon of the disc u^2 + (kappa x)^2 <= a_max^2, w = kappa x >= 0
         kappa = np.linalg.norm(pss, axis=1)
         K = NORM_POLYGON_VERTICES
-        for j in range(K // 2):
-            phi = (2 * j + 1) * math.pi / K
-            A.append(np.full(n, math.cos(phi))); B.append(math.sin(phi) * kappa)
-            C.append(np.full(n, amax * math.cos(math.pi / K)))
-            rows.append(ConstraintRow("norm"))
-    if math.isfinite(limits.torque):
-        for i in range(3):
-            for sgn in (1.0, -1.0):
-                A.append(sgn * terms["a_tau"][:, i]); B.append(sgn * terms["b_tau"][:, i])
-                C.append(limits.torque - sgn * terms["g"][:, i])
-                rows.append(ConstraintRow("torque", str(i + 1), int(sgn)))
-    return np.column_stack(A), np.column_stack(B), np.column_stack(C), rows
+        phi = [(2 * j + 1) * math.pi / K for j in range(K // 2)]
+        A[:, :k] = np.array([math.cos(f) for f in phi])
+        B[:, :k] = kappa[:, None] * np.array([math.sin(f) for f in phi])
+        C[:, :k] = amax * math.cos(math.pi / K)
+    if torque:
+        a_tau, b_tau, g = terms["a_tau"], terms["b_tau"], terms["g"]
+        A[:, k::2], A[:, k + 1::2] = a_tau, -a_tau
+        B[:, k::2], B[:, k + 1::2] = b_tau, -b_tau
+        C[:, k::2], C[:, k + 1::2] = limits.torque - g, limits.torque + g
+    return A, B, C, rows
 
 
 def _x_bounds(terms: dict[str, NDArray[np.float64]], limits: Limits) -> tuple[NDArray, NDArray]:
@@ -578,24 +597,37 @@ def path_constraints(path: CompositePath, model: Any, limits: Limits, accel_limi
         raise ConfigError("the grid must be increasing with at least 2 points")
     _check_workspace(path, model)
     right = _node_terms(path, model, sg, "right")
-    bidx = np.flatnonzero(np.isin(sg, path.breaks[1:-1]))
-    left = {k: v.copy() for k, v in right.items()}
-    if bidx.size:
-        lt = _node_terms(path, model, sg[bidx], "left")
-        for k in left:
-            left[k][bidx] = lt[k]
     Ar, Br, Cr, rows = _rows(right, limits, kind)
-    xr, xr_lab = _x_bounds(right, limits)
-    xl, xl_lab = _x_bounds(left, limits)
-    x_hi = np.minimum(xr, xl)
-    x_lab = np.where(xr <= xl, xr_lab, xl_lab)
+    x_hi, x_lab = _x_bounds(right, limits)
+    # The left-sided terms differ from the right-sided ones at the junctions only (p'' jumps
+    # there): every row is a function of its point's terms, so they are evaluated there alone.
+    bidx = np.flatnonzero(np.isin(sg, path.breaks[1:-1]))
+    left_rows = None
+    if bidx.size:
+        left = _node_terms(path, model, sg[bidx], "left")
+        xl, xl_lab = _x_bounds(left, limits)
+        right_binds = x_hi[bidx] <= xl
+        x_lab[bidx] = np.where(right_binds, x_lab[bidx], xl_lab)
+        x_hi[bidx] = np.minimum(x_hi[bidx], xl)
+        left_rows = _rows(left, limits, kind)[:3]
     A, B, C = Ar[:-1], Br[:-1], Cr[:-1]
     if scheme == "interpolation":
-        Al, Bl, Cl, _ = _rows(left, limits, kind)
+        # the rows of point i + 1 (left-sided) imposed on u_i through x_{i+1} = x_i + 2 ds u_i
+        n1, m = A.shape
         two_ds = 2.0 * np.diff(sg)[:, None]
-        A = np.hstack([A, Al[1:] + two_ds * Bl[1:]])
-        B = np.hstack([B, Bl[1:]])
-        C = np.hstack([C, Cl[1:]])
+        A2, B2, C2 = np.empty((n1, 2 * m)), np.empty((n1, 2 * m)), np.empty((n1, 2 * m))
+        A2[:, :m], B2[:, :m], C2[:, :m] = A, B, C
+        Al, Bl, Cl = A2[:, m:], B2[:, m:], C2[:, m:]
+        Bl[:], Cl[:] = Br[1:], Cr[1:]
+        # Al = A(i + 1) + 2 ds B(i + 1), written in place (no temporaries: at N = 4000 these
+        # arrays are MB, and the time goes into moving them)
+        np.multiply(two_ds, Bl, out=Al)
+        np.add(Ar[1:], Al, out=Al)
+        if left_rows is not None:
+            j = bidx - 1
+            Bl[j], Cl[j] = left_rows[1], left_rows[2]
+            Al[j] = left_rows[0] + two_ds[j] * left_rows[1]
+        A, B, C = A2, B2, C2
         rows = rows + [dataclasses.replace(r, at_end=True) for r in rows]
     stops = np.flatnonzero(np.isin(sg, path.stops))
     return PathConstraints(sg, A, B, C, x_hi, tuple(rows), x_lab, stops, right["g"], right["q"], limits.torque,
@@ -603,28 +635,9 @@ def path_constraints(path: CompositePath, model: Any, limits: Limits, accel_limi
 
 
 # ---------------------------------------------------------------------- reachability
-def _lines(A: NDArray, B: NDArray, C: NDArray, u_scale: float, x_scale: float):
-    """Split rows a u + b x <= c into upper lines u <= r0 + r1 x, lower lines u >= l0 + l1 x, x-bounds."""
-    mag = np.abs(A) * u_scale + np.abs(B) * x_scale + np.abs(C)
-    pos = A > 1e-12 * mag
-    neg = A < -1e-12 * mag
-    with np.errstate(divide="ignore", invalid="ignore"):
-        r0 = np.where(pos, C / A, np.inf)
-        r1 = np.where(pos, -B / A, 0.0)
-        l0 = np.where(neg, C / A, -np.inf)
-        l1 = np.where(neg, -B / A, 0.0)
-        zero = ~(pos | neg)
-        xb_hi = np.where(zero & (B > 0), C / np.where(B > 0, B, 1.0), np.inf).min(axis=1)
-        xb_lo = np.where(zero & (B < 0), C / np.where(B < 0, B, -1.0), -np.inf).max(axis=1)
-    bad = zero & (B == 0) & (C < 0)
-    return r0, r1, l0, l1, xb_hi, xb_lo, bad
-
-
-def _compact(r0, r1, l0, l1):
-    """Drop the columns that are inactive at every grid point."""
-    keep_u = np.isfinite(r0).any(axis=0)
-    keep_l = np.isfinite(l0).any(axis=0)
-    return r0[:, keep_u], r1[:, keep_u], l0[:, keep_l], l1[:, keep_l]
+#: The numpy references of the kernel's line split (kept under these names for the tests).
+_lines = rows_to_lines
+_compact = compact_lines
 
 
 def time_optimal(path: CompositePath, model: Any, limits: Limits, accel_limit: str = "norm", n: int = 1000,
@@ -677,21 +690,21 @@ def time_optimal(path: CompositePath, model: Any, limits: Limits, accel_limit: s
     N = sg.size
     ds2 = 2.0 * np.diff(sg)
     x_scale = float(np.max(pc.x_hi[np.isfinite(pc.x_hi)], initial=1.0))
-    r0, r1, l0, l1, xb_hi, xb_lo, bad = _lines(pc.A, pc.B, pc.C, limits.a_max, x_scale)
-    r0, r1, l0, l1 = _compact(r0, r1, l0, l1)
+    kernel = kernel_available()  # (once: it looks for the compiler on PATH)
+    r0, r1, l0, l1, xb_hi, xb_lo, bad = split_rows(pc.A, pc.B, pc.C, limits.a_max, x_scale, kernel=kernel)
     if bad.any():
-        i = int(np.argmax(bad.any(axis=1)))
+        i = int(np.argmax(bad))
         _fail(pc, i, "a limit is violated whatever the motion", path)
     is_stop = np.zeros(N, dtype=bool)
     is_stop[pc.stops] = True
     tol = 1e-12 * x_scale
     hi, lo, fail = controllable_sets(r0, r1, l0, l1, np.minimum(pc.x_hi[:-1], xb_hi), np.maximum(xb_lo, 0.0),
-                                     ds2, is_stop, float(pc.x_hi[-1]), tol)
+                                     ds2, is_stop, float(pc.x_hi[-1]), tol, kernel=kernel)
     if fail >= 0:
         _fail(pc, fail, "no admissible speed there leads on to the end of the path", path, lo=lo[fail], hi=hi[fail])
     if lo[0] > tol:
         _fail(pc, 0, "the plate cannot start from rest", path, lo=lo[0], hi=hi[0])
-    x = forward_pass(r0, r1, hi, lo, ds2)
+    x = forward_pass(r0, r1, hi, lo, ds2, kernel=kernel)
     t_solved = time.perf_counter()
     info = {
         "grid_points": N, "scheme": scheme, "accel_limit": accel_limit,

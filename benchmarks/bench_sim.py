@@ -131,7 +131,7 @@ def main() -> None:
     print(f"per-step Python loop          {1e3 * t_loop:9.3f} ms   {1e6 * t_loop / steps:7.3f} us/step   "
           f"compiled run {ratio:.0f}x faster   goal >= 100x: {verdict(ratio, 100)}")
     per_run = t_batch / m
-    print(f"{m} scenarios (one mapped call, {sim.parallel_mode} as measured) {1e3 * t_batch:9.2f} ms   "
+    print(f"{m} scenarios (run_many, {sim.parallel_mode} as measured) {1e3 * t_batch:9.2f} ms   "
           f"{1e3 * per_run:.3f} ms/run   {m * duration / t_batch:8.0f}x real time   "
           f"{t_run / per_run:.2f}x the throughput of single runs")
 

@@ -3,9 +3,8 @@
 Goal (issue 16): the full report < 30 s wall on 2 cores. Each run is a fresh ``delta-ctrl
 report`` into a temporary directory, timed from outside (interpreter start included) beside
 the wall time the command prints (its timing table adds up to it). The machine's own speed
-varies over a day on this shared 2-core machine, so a pure-Python loop is timed before the
-runs as information (2.8 to 5.1 s when measured for issue 16; the report took 25-26 s when
-the loop took about 3 s, 31-35 s in slower spells).
+varies over a day on this shared 2-core machine (issue 16 measured the report at 25-26 s and,
+in slower spells, at 31-35 s), so a pure-Python loop is timed before the runs as information.
 
 Run: .venv/bin/python benchmarks/bench_report.py [--repeat 3]
 """

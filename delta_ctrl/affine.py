@@ -265,17 +265,8 @@ class AffineFunction:
         ValueError
             On inputs of the wrong shape or with ``lo > hi``.
         """
-        L = [np.atleast_2d(np.asarray(a, dtype=float)) for a in lo]
-        H = [np.atleast_2d(np.asarray(a, dtype=float)) for a in hi]
-        if len(L) != len(self.nnz_in) or len(H) != len(self.nnz_in):
-            raise ValueError(f"{self.name} takes {len(self.nnz_in)} inputs")
-        n = L[0].shape[0]
+        L, H, n = self.interval.boxes(lo, hi)
         K = self.K
-        for i, (a, b) in enumerate(zip(L, H)):
-            if a.shape != (n, self.nnz_in[i]) or b.shape != a.shape:
-                raise ValueError(f"input {i} of {self.name} must have shape ({n}, {self.nnz_in[i]})")
-            if np.any(a > b):
-                raise ValueError(f"input {i} of {self.name}: lower end above upper end")
         w: list = [None] * self.interval._sz_w
         outs_c = [np.zeros((n, k)) for k in self.nnz_out]
         outs_C = [np.zeros((n, k, K)) for k in self.nnz_out]

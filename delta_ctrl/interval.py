@@ -431,6 +431,39 @@ class IntervalFunction:
         self.nnz_in = [int(fn.nnz_in(i)) for i in range(fn.n_in())]
         self.nnz_out = [int(fn.nnz_out(i)) for i in range(fn.n_out())]
 
+    def boxes(self, lo: Sequence[ArrayLike], hi: Sequence[ArrayLike]) -> tuple[list[Arr], list[Arr], int]:
+        """The boxes ``[lo_i, hi_i]`` as 2-D float arrays, checked against the Function's inputs.
+
+        Parameters
+        ----------
+        lo, hi : sequence of array_like, shape (N, nnz_in_i) each
+            Lower and upper ends of every input's nonzeros, one row per box.
+
+        Returns
+        -------
+        L, H : list of ndarray, shape (N, nnz_in_i) each
+            The lower and upper ends.
+        n : int
+            The number of boxes N (1 for a Function without inputs).
+
+        Raises
+        ------
+        ValueError
+            On a wrong number of inputs, inputs of the wrong shape, or ``lo > hi``.
+        """
+        L = [np.atleast_2d(np.asarray(a, dtype=float)) for a in lo]
+        H = [np.atleast_2d(np.asarray(a, dtype=float)) for a in hi]
+        if len(L) != len(self.nnz_in) or len(H) != len(self.nnz_in):
+            raise ValueError(f"{self.name} takes {len(self.nnz_in)} inputs, got {len(L)} and {len(H)}")
+        n = L[0].shape[0] if L else 1
+        for i, (a, b) in enumerate(zip(L, H)):
+            if a.shape != (n, self.nnz_in[i]) or b.shape != a.shape:
+                raise ValueError(f"input {i} of {self.name} must have shape ({n}, {self.nnz_in[i]}), "
+                                 f"got {a.shape} and {b.shape}")
+            if np.any(a > b):
+                raise ValueError(f"input {i} of {self.name}: lower end above upper end")
+        return L, H, n
+
     def __call__(self, lo: Sequence[ArrayLike], hi: Sequence[ArrayLike], *, strict: bool = True) -> IntervalResult:
         """Enclose the outputs over the boxes ``[lo_i, hi_i]`` of each input i.
 
@@ -454,17 +487,7 @@ class IntervalFunction:
         ValueError
             On inputs of the wrong shape or with ``lo > hi``.
         """
-        L = [np.atleast_2d(np.asarray(a, dtype=float)) for a in lo]
-        H = [np.atleast_2d(np.asarray(a, dtype=float)) for a in hi]
-        if len(L) != len(self.nnz_in) or len(H) != len(self.nnz_in):
-            raise ValueError(f"{self.name} takes {len(self.nnz_in)} inputs, got {len(L)} and {len(H)}")
-        n = L[0].shape[0] if L else 1
-        for i, (a, b) in enumerate(zip(L, H)):
-            if a.shape != (n, self.nnz_in[i]) or b.shape != a.shape:
-                raise ValueError(f"input {i} of {self.name} must have shape ({n}, {self.nnz_in[i]}), "
-                                 f"got {a.shape} and {b.shape}")
-            if np.any(a > b):
-                raise ValueError(f"input {i} of {self.name}: lower end above upper end")
+        L, H, n = self.boxes(lo, hi)
         w: list = [None] * self._sz_w
         out_lo = [np.zeros((n, k)) for k in self.nnz_out]
         out_hi = [np.zeros((n, k)) for k in self.nnz_out]

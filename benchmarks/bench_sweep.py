@@ -85,6 +85,30 @@ def _cluster_rate(spec, n: int, chunk: int) -> tuple[float, float, float]:
         return rate(spec, n, chunk, scheduler=cluster.scheduler_address)
 
 
+#: A pure-Python loop of multiply-adds (no memory traffic): the machine's own pair scaling.
+_LOOP = "x = 0.0\nfor i in range(8_000_000):\n    x = x * 0.999999 + 1.0\n"
+
+
+def machine_pair_speedup() -> float:
+    """How two cores scale for pure computation right now: one copy of :data:`_LOOP` in a
+    fresh interpreter, then two copies at once; the work done per second by the pair over
+    that of the one (2.0: two independent cores). On this virtual machine the figure
+    drops in spells (the host gives the two virtual CPUs less than two cores), and every
+    sweep phase measured in such a spell drops with it."""
+    import subprocess
+    import sys
+
+    def run(copies: int) -> float:
+        t0 = time.perf_counter()
+        procs = [subprocess.Popen([sys.executable, "-c", _LOOP]) for _ in range(copies)]
+        for p in procs:
+            p.wait()
+        return time.perf_counter() - t0
+
+    one = run(1)
+    return 2 * one / run(2)
+
+
 def throughput(spec, n: int, chunk: int, repeat: int) -> None:
     """Scenarios per second on 1 and 2 local workers and on a LocalCluster of 2, ``repeat``
     interleaved rounds, every sample printed, with the goals' verdicts on the medians.
@@ -101,7 +125,8 @@ def throughput(spec, n: int, chunk: int, repeat: int) -> None:
     for r in range(repeat):
         order = list(phases) if r % 2 == 0 else list(reversed(phases))
         got = {}
-        print(f"round {r + 1} of {repeat} (load average {_load()}, {time.strftime('%H:%M:%S', time.gmtime())} UTC)")
+        print(f"round {r + 1} of {repeat} ({time.strftime('%H:%M:%S', time.gmtime())} UTC, load average {_load()}; "
+              f"a pure-Python loop, two copies at once: {machine_pair_speedup():.2f}x one copy's rate)")
         for name in order:
             got[name] = phases[name]()
             rr, ww, ss = got[name]

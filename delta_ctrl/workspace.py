@@ -14,7 +14,8 @@ are taken over, and how V_m is obtained:
   ``qdot = qdot_d - qtilde_dot`` exceeds the desired one by the tracking error rate; 20 % is
   our stated allowance for it, not a value from the paper).
 
-Sampling is quasi-random (scrambled Sobol, :mod:`scipy.stats.qmc`) on the unit cube,
+Sampling is quasi-random (scrambled Sobol: the points of :mod:`scipy.stats.qmc`'s, drawn by
+:mod:`delta_ctrl.sobol`) on the unit cube,
 mapped onto the region (area-uniform on the cylinder's disc). Every point of the region
 must be reachable and away from singularities: an unreachable point is an error
 (:class:`~delta_ctrl.errors.WorkspaceError` naming it), never silently skipped.
@@ -36,7 +37,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -49,6 +49,7 @@ from numpy.typing import ArrayLike, NDArray
 from .config import Record, check_finite, check_number_fields, check_positive, check_range, error_prefix, from_mapping, read_toml
 from .errors import ConfigError
 from .model import DeltaModel
+from .sobol import ScrambledSobol
 
 __all__ = [
     "CylinderRegion",
@@ -641,17 +642,9 @@ def sobol_chunks(dim: int, n: int, chunk: int, *, seed: int = 0) -> Iterator[NDA
     """
     if n < 1:
         raise ConfigError(f"the number of samples must be >= 1, got {n}")
-    from scipy.stats import qmc  # noqa: PLC0415 - scipy.stats costs ~0.5-0.9 s to import; only sampling needs it
-
-    eng = qmc.Sobol(dim, scramble=True, seed=seed)
+    eng = ScrambledSobol(dim, seed=seed)  # scipy.stats.qmc.Sobol's points, without importing scipy.stats
     done = 0
     while done < n:
         k = min(chunk, n - done)
-        # only scipy's balance warning (a prefix whose length is not a power of 2: wanted
-        # here), and only around the call: the filter is not held while the generator
-        # is suspended at its yield, when other code runs
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message="The balance properties of Sobol' points", category=UserWarning)
-            points = eng.random(k)
-        yield points
+        yield eng.random(k)
         done += k

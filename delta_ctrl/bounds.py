@@ -75,7 +75,7 @@ from .config import as_array, check_count, check_range
 from .gains import RANGES as GAIN_RANGES
 from .errors import ConfigError, WorkspaceError
 from .mismatch import Mismatch
-from .model import DeltaModel
+from .model import DeltaModel, _unstack
 from .params import lumped_masses
 from .numeric import build_library, compile_functions, evaluate_blocks, evaluate_dense, map_threads, run_solver
 from .tables import Cell, Column, Table, count_text
@@ -363,8 +363,15 @@ def _sym3_extreme_eigenvalues(S: NDArray[np.float64]) -> tuple[NDArray[np.float6
     ``lambda_min = q + 2 p cos(phi + 2 pi / 3)``: accurate to a few ulps of ``max |lambda|``
     away from repeated eigenvalues; the rows near one go to LAPACK (the tests compare).
     """
-    a00, a11, a22 = S[:, 0, 0], S[:, 1, 1], S[:, 2, 2]
-    a01, a02, a12 = S[:, 0, 1], S[:, 0, 2], S[:, 1, 2]
+    return _sym3_extremes(S[:, 0, 0], S[:, 1, 1], S[:, 2, 2], S[:, 0, 1], S[:, 0, 2], S[:, 1, 2], lambda rows: S[rows])
+
+
+def _sym3_extremes(a00: NDArray[np.float64], a11: NDArray[np.float64], a22: NDArray[np.float64],
+                   a01: NDArray[np.float64], a02: NDArray[np.float64], a12: NDArray[np.float64],
+                   matrices: Callable[[NDArray[np.bool_]], NDArray[np.float64]]
+                   ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`_sym3_extreme_eigenvalues` from the diagonal and the upper entries; ``matrices(rows)``
+    gives the (k, 3, 3) matrices of the rows that go to LAPACK."""
     q = (a00 + a11 + a22) / 3.0
     b00, b11, b22 = a00 - q, a11 - q, a22 - q
     p2 = (b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * (a01 * a01 + a02 * a02 + a12 * a12)) / 6.0
@@ -378,15 +385,28 @@ def _sym3_extreme_eigenvalues(S: NDArray[np.float64]) -> tuple[NDArray[np.float6
     # there LAPACK (a few rows: e.g. the robot's axis of symmetry, where M has a double eigenvalue).
     near = ~(np.abs(r) < 1.0 - 1e-6)
     if near.any():
-        ev = np.linalg.eigvalsh(S[near])
+        ev = np.linalg.eigvalsh(matrices(near))
         lo[near], hi[near] = ev[:, 0], ev[:, -1]
     return lo, hi
 
 
 def _spectral_norm(A: NDArray[np.float64]) -> NDArray[np.float64]:
-    """||A_k||_2 of a stack (N, 3, 3): the square root of the largest eigenvalue of A^T A."""
-    AtA = np.einsum("nji,njk->nik", A, A)
-    return np.sqrt(np.clip(_sym3_extreme_eigenvalues(AtA)[1], 0.0, None))
+    """||A_k||_2 of a stack (N, 3, 3): the square root of the largest eigenvalue of A^T A.
+
+    The six distinct entries of A^T A are the dot products of A's columns, summed over the
+    rows in order (as ``einsum("nji,njk->nik")``, whose values they equal), without the
+    (N, 3, 3) product.
+    """
+    col = [[A[:, j, i] for j in range(3)] for i in range(3)]
+    g = {(i, k): col[i][0] * col[k][0] + col[i][1] * col[k][1] + col[i][2] * col[k][2]
+         for i in range(3) for k in range(i, 3)}
+
+    def matrices(rows: NDArray[np.bool_]) -> NDArray[np.float64]:
+        return np.stack([np.stack([g[min(i, k), max(i, k)][rows] for k in range(3)], axis=-1)
+                         for i in range(3)], axis=-2)
+
+    hi = _sym3_extremes(g[0, 0], g[1, 1], g[2, 2], g[0, 1], g[0, 2], g[1, 2], matrices)[1]
+    return np.sqrt(np.clip(hi, 0.0, None))
 
 
 def _clip_ball(v: NDArray[np.float64], radius: float) -> NDArray[np.float64]:
@@ -525,13 +545,60 @@ class SampledBound:
     blocks: ClassVar[tuple[str, ...]] = ()
     dims: ClassVar[int] = 3
     starts: ClassVar[int] = _STARTS
+    #: The model quantities :meth:`evaluate` reads, each ``(function, blocks)``: a field of
+    #: :class:`~delta_ctrl.model.ModelFunctions`, or ``"disturbance"`` (d of eq. (3)), at the
+    #: joint angles and the state blocks named (as :meth:`term_args` gives them). A sampling
+    #: pass evaluates those of all its bounds in one compiled call (:meth:`BoundsEngine.sample`).
+    terms: ClassVar[tuple[tuple[str, tuple[str, ...]], ...]] = ()
 
     @property
     def needs_speed(self) -> bool:
         """True when the bound is taken over joint speeds ``||qd|| <= V_m`` (V_m is required)."""
         return "qd" in self.blocks
 
-    def decode(self, engine: BoundsEngine, U: NDArray[np.float64], V_m: float) -> State:
+    def term_args(self, state: State) -> State:
+        """The state blocks as the :attr:`terms` take them (default: as decoded).
+
+        Parameters
+        ----------
+        state : dict of ndarray
+            ``p`` and the bound's blocks, one row per point.
+
+        Returns
+        -------
+        dict of ndarray
+            The blocks the terms name, one row per point.
+        """
+        return state
+
+    def quantities(self, engine: BoundsEngine, state: State, Q: NDArray[np.float64],
+                   shared: dict[str, Any] | None) -> list[NDArray[np.float64]]:
+        """The :attr:`terms` at each state: from ``shared`` when a sampling pass put them there, else evaluated.
+
+        Parameters
+        ----------
+        engine : BoundsEngine
+            The engine (model, disturbance function).
+        state : dict of ndarray
+            ``p`` and the bound's blocks, one row per point.
+        Q : ndarray, shape (N, 3)
+            The joint angles [rad] of ``p``.
+        shared : dict, optional
+            Results shared between the bounds of one batch (``("terms", name)``: this bound's).
+
+        Returns
+        -------
+        list of ndarray
+            Each term, (N, 3) or (N, 3, 3).
+        """
+        got = None if shared is None else shared.get(("terms", self.name))
+        if got is not None:
+            return got
+        args = self.term_args(state)
+        return [engine.term(fn, Q, *[args[b] for b in blocks]) for fn, blocks in self.terms]
+
+    def decode(self, engine: BoundsEngine, U: NDArray[np.float64], V_m: float, *,
+               points: NDArray[np.float64] | None = None) -> State:
         """Unit-cube rows to the states of this bound.
 
         Parameters
@@ -542,13 +609,16 @@ class SampledBound:
             Rows of the Sobol sequence in the unit cube.
         V_m : float
             The joint speed bound [rad/s] (unused by bounds without speeds).
+        points : ndarray, shape (N, 3), optional
+            ``engine.workspace.from_unit(U[:, :3])`` when already computed (a sampling pass
+            decodes the same rows for every bound).
 
         Returns
         -------
         dict of ndarray
             ``p`` (N, 3) workspace points (Cartesian [m] or joint [rad]) and the bound's blocks.
         """
-        return {"p": engine.workspace.from_unit(U[:, :3])}
+        return {"p": engine.workspace.from_unit(U[:, :3]) if points is None else points}
 
     def evaluate(self, engine: BoundsEngine, state: State, Q: NDArray[np.float64],
                  shared: dict[str, Any] | None) -> NDArray[np.float64]:
@@ -659,12 +729,13 @@ class MassEigenvalueBound(SampledBound):
 
     #: 0 for lambda_min (beta1), 1 for lambda_max (beta2).
     which: ClassVar[int] = 0
+    terms = (("mass_matrix", ()),)
 
     def evaluate(self, engine: BoundsEngine, state: State, Q: NDArray[np.float64],
                  shared: dict[str, Any] | None) -> NDArray[np.float64]:
         eig = None if shared is None else shared.get("M_eig")
         if eig is None:
-            eig = _sym3_extreme_eigenvalues(engine.model.batch("mass_matrix", Q, check=False))
+            eig = _sym3_extreme_eigenvalues(self.quantities(engine, state, Q, shared)[0])
             if shared is not None:
                 shared["M_eig"] = eig
         return eig[self.which]
@@ -705,10 +776,11 @@ class GravityBound(SampledBound):
     """
 
     name = "K_G"
+    terms = (("gravity", ()),)
 
     def evaluate(self, engine: BoundsEngine, state: State, Q: NDArray[np.float64],
                  shared: dict[str, Any] | None) -> NDArray[np.float64]:
-        return np.linalg.norm(engine.model.batch("gravity", Q, check=False), axis=1)
+        return np.linalg.norm(self.quantities(engine, state, Q, shared)[0], axis=1)
 
     def objective(self, engine: BoundsEngine, nlp: RefinementNLP) -> ca.SX:
         return ca.sumsqr(nlp.functions.gravity(nlp.q))
@@ -728,8 +800,9 @@ class CoriolisBound(SampledBound):
     def _radius2(self, V: ca.SX) -> ca.SX | float:
         raise NotImplementedError
 
-    def decode(self, engine: BoundsEngine, U: NDArray[np.float64], V_m: float) -> State:
-        st = super().decode(engine, U, V_m)
+    def decode(self, engine: BoundsEngine, U: NDArray[np.float64], V_m: float, *,
+               points: NDArray[np.float64] | None = None) -> State:
+        st = super().decode(engine, U, V_m, points=points)
         st[self.blocks[0]] = self._speeds(U, V_m)
         return st
 
@@ -755,6 +828,7 @@ class CoriolisGain(CoriolisBound):
     name = "K_c"
     blocks = ("v",)
     dims = 5
+    terms = (("coriolis_matrix", ("v",)),)
 
     def _speeds(self, U: NDArray[np.float64], V_m: float) -> NDArray[np.float64]:
         return _sphere(U[:, 3:5])
@@ -762,10 +836,12 @@ class CoriolisGain(CoriolisBound):
     def _radius2(self, V: ca.SX) -> ca.SX | float:
         return 1.0
 
+    def term_args(self, state: State) -> State:
+        return {"v": state["v"] / np.linalg.norm(state["v"], axis=1, keepdims=True)}
+
     def evaluate(self, engine: BoundsEngine, state: State, Q: NDArray[np.float64],
                  shared: dict[str, Any] | None) -> NDArray[np.float64]:
-        v = state["v"] / np.linalg.norm(state["v"], axis=1, keepdims=True)
-        return _spectral_norm(engine.model.batch("coriolis_matrix", Q, v, check=False))
+        return _spectral_norm(self.quantities(engine, state, Q, shared)[0])
 
     def project(self, engine: BoundsEngine, st: State, V: float) -> State:
         out = super().project(engine, st, V)
@@ -785,6 +861,7 @@ class CoriolisSpeedBound(CoriolisBound):
     name = "mu"
     blocks = ("qd",)
     dims = 6
+    terms = (("coriolis_matrix", ("qd",)),)
 
     def _speeds(self, U: NDArray[np.float64], V_m: float) -> NDArray[np.float64]:
         return V_m * _sphere(U[:, 4:6])
@@ -794,7 +871,7 @@ class CoriolisSpeedBound(CoriolisBound):
 
     def evaluate(self, engine: BoundsEngine, state: State, Q: NDArray[np.float64],
                  shared: dict[str, Any] | None) -> NDArray[np.float64]:
-        return _spectral_norm(engine.model.batch("coriolis_matrix", Q, state["qd"], check=False))
+        return _spectral_norm(self.quantities(engine, state, Q, shared)[0])
 
     def project(self, engine: BoundsEngine, st: State, V: float) -> State:
         out = super().project(engine, st, V)
@@ -820,10 +897,12 @@ class DisturbanceBound(SampledBound):
     blocks = ("qd", "theta", "a", "c", "w")
     dims = 21
     starts = _STARTS_L_D
+    terms = (("disturbance", ("qd", "theta", "a", "c", "w")),)
 
-    def decode(self, engine: BoundsEngine, U: NDArray[np.float64], V_m: float) -> State:
+    def decode(self, engine: BoundsEngine, U: NDArray[np.float64], V_m: float, *,
+               points: NDArray[np.float64] | None = None) -> State:
         mm = engine.mismatch
-        st = super().decode(engine, U, V_m)
+        st = super().decode(engine, U, V_m, points=points)
         st["qd"] = (V_m * np.cbrt(U[:, 3]))[:, None] * _sphere(U[:, 4:6])
         lo, hi = engine._box
         st["theta"] = np.where(U[:, 6:12] < 0.5, lo, hi)
@@ -837,8 +916,7 @@ class DisturbanceBound(SampledBound):
 
     def evaluate(self, engine: BoundsEngine, state: State, Q: NDArray[np.float64],
                  shared: dict[str, Any] | None) -> NDArray[np.float64]:
-        d = engine._disturbance(Q, state["qd"], state["theta"], state["a"], state["c"], state["w"])
-        return np.linalg.norm(d, axis=1)
+        return np.linalg.norm(self.quantities(engine, state, Q, shared)[0], axis=1)
 
     def objective(self, engine: BoundsEngine, nlp: RefinementNLP) -> ca.SX:
         mm = engine.mismatch
@@ -954,6 +1032,8 @@ class BoundsEngine:
         self._memo: dict[tuple[Any, ...], Bound] = {}
         self._d_fun: ca.Function | None = None
         self._d_mapped: dict[int, ca.Function] = {}
+        self._terms_fns: dict[tuple[str, ...], tuple[ca.Function, list[tuple[str, str]], dict[str, list[int]]]] = {}
+        self._terms_mapped: dict[tuple[tuple[str, ...], int], ca.Function] = {}
 
     # ------------------------------------------------------------ the disturbance of eq. (3)
     @property
@@ -993,6 +1073,87 @@ class BoundsEngine:
             threads = map_threads() if n >= 4096 else 1
             fn = self._d_mapped[n] = self._d_fun.map(n, "thread", threads) if threads > 1 else self._d_fun.map(n)
         return fn
+
+    # ------------------------------------------------------------ the model quantities of the bounds
+    def term(self, fn: str, Q: NDArray[np.float64], *args: NDArray[np.float64]) -> NDArray[np.float64]:
+        """One model quantity of the bounds (:attr:`SampledBound.terms`) at many points.
+
+        Parameters
+        ----------
+        fn : str
+            A field of :class:`~delta_ctrl.model.ModelFunctions`, or ``"disturbance"`` (d of eq. (3)).
+        Q : ndarray, shape (N, 3)
+            Joint angles [rad] (validated by the caller).
+        *args : ndarray
+            The function's other inputs, one row per point.
+
+        Returns
+        -------
+        ndarray
+            (N, 3) or (N, 3, 3).
+        """
+        if fn == "disturbance":
+            return self._disturbance(Q, *args)
+        return self.model.batch(fn, Q, *args, check=False)
+
+    def _term_expr(self, fn: str, q: ca.SX, *args: ca.SX) -> ca.SX:
+        """The expression of :meth:`term` ``fn`` at symbols."""
+        if fn == "disturbance":
+            return self._d_expr(q, *args)
+        return getattr(self.model.functions, fn)(q, *args)
+
+    def _terms_function(self, names: tuple[str, ...], args: Mapping[str, State]
+                        ) -> tuple[ca.Function, list[tuple[str, str]], dict[str, list[int]]]:
+        """One Function of the terms of bounds ``names`` (built and compiled once per engine).
+
+        Its inputs are q and the blocks of each bound's terms (``(name, block)``, in order),
+        its outputs each distinct term (a term of q alone, M or G, once for all bounds);
+        common subexpressions are computed once (the kinematics of q serve M, C, G and d).
+        Each output is the same computation as the term's own Function, so the values are too.
+        """
+        cached = self._terms_fns.get(names)
+        if cached is not None:
+            return cached
+        q = ca.SX.sym("q", 3)
+        syms, keys, outs = [q], [], []
+        layout: dict[str, list[int]] = {}
+        of_q: dict[str, int] = {}
+        for k in names:
+            layout[k] = []
+            for fn, blocks in sampled_bound(k).terms:
+                if not blocks and fn in of_q:
+                    layout[k].append(of_q[fn])
+                    continue
+                block_syms = [ca.SX.sym(f"{k}_{b}", args[k][b].shape[1]) for b in blocks]
+                syms += block_syms
+                keys += [(k, b) for b in blocks]
+                outs.append(self._term_expr(fn, q, *block_syms))
+                layout[k].append(len(outs) - 1)
+                if not blocks:
+                    of_q[fn] = len(outs) - 1
+        fn = ca.Function("bound_terms_" + "_".join(names), syms, ca.cse(outs))
+        entry = (_compile(fn, self.model.jit), keys, layout)
+        self._terms_fns[names] = entry
+        return entry
+
+    def _terms_map(self, names: tuple[str, ...], n: int) -> ca.Function:
+        """:meth:`_terms_function` mapped over n points (cached; threads from 4096 points)."""
+        fn = self._terms_mapped.get((names, n))
+        if fn is None:
+            base = self._terms_fns[names][0]
+            threads = map_threads() if n >= 4096 else 1
+            fn = self._terms_mapped[(names, n)] = base.map(n, "thread", threads) if threads > 1 else base.map(n)
+        return fn
+
+    def _sample_terms(self, names: tuple[str, ...], states: Mapping[str, State], Q: NDArray[np.float64],
+                      shared: dict[Any, Any]) -> None:
+        """Evaluate the terms of all bounds ``names`` at a batch in one call; put each bound's in ``shared``."""
+        args = {k: sampled_bound(k).term_args(states[k]) for k in names}
+        fn, keys, layout = self._terms_function(names, args)
+        res = evaluate_blocks(lambda m: self._terms_map(names, m), [Q] + [args[k][b] for k, b in keys], _BLOCK)
+        outs = [_unstack(r, len(Q)) for r in res]
+        for k in names:
+            shared[("terms", k)] = [outs[i] for i in layout[k]]
 
     # ------------------------------------------------------------ states
     def evaluate(self, name: str, state: dict[str, NDArray[np.float64]],
@@ -1077,11 +1238,16 @@ class BoundsEngine:
             k: (np.empty(0), np.empty((0, dim))) for k in names}
         show = _progress(sys.stderr.isatty() if show_progress is None else show_progress)
         done = 0
+        fused = tuple(k for k, b in bounds.items() if b.terms)
         for U in sobol_chunks(dim, n, _CHUNK, seed=seed):
-            Q = self.workspace.joint_angles(self.model, self.workspace.from_unit(U[:, :3]))
-            shared: dict[str, Any] = {}
+            P = self.workspace.from_unit(U[:, :3])
+            Q = self.workspace.joint_angles(self.model, P)
+            shared: dict[Any, Any] = {}
+            states = {k: bound.decode(self, U, V_m if V_m is not None else 1.0, points=P) for k, bound in bounds.items()}
+            if fused:
+                self._sample_terms(fused, states, Q, shared)
             for k, bound in bounds.items():
-                st = bound.decode(self, U, V_m if V_m is not None else 1.0)
+                st = states[k]
                 vals = sign[k] * bound.evaluate(self, st, Q, shared)
                 if not np.all(np.isfinite(vals)):
                     i = int(np.argmax(~np.isfinite(vals)))

@@ -8,6 +8,7 @@ optimised code it checks.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 
 import numpy as np
@@ -340,3 +341,20 @@ def test_bounds_that_do_not_depend_on_v_m_are_reused_and_equal_a_fresh_computati
     for k in names:
         assert again[k].value == fresh[k].value and again[k].argmax == fresh[k].argmax
         assert again[k].convergence == fresh[k].convergence
+
+
+def test_the_sampling_pass_gives_each_bound_its_own_values(model: DeltaModel) -> None:
+    """The one compiled call of a sampling pass (all bounds' terms, shared kinematics) gives the
+    values each bound's own evaluation gives at the same states (tolerance 0), with and without l_d's
+    torque mode, and in a box workspace."""
+    from delta_ctrl.bounds import sampled_bound
+
+    names = ["beta1", "beta2", "K_c", "K_G", "mu", "l_d"]
+    for eng in (BoundsEngine(model),
+                BoundsEngine(model, Workspace(region=BoxRegion(-0.1, 0.1, -0.1, 0.1, -0.45, -0.35)),
+                             dataclasses.replace(Mismatch.default(), acceleration_bound=30.0))):
+        out = eng.sample(names, 3000, V_m=6.0, show_progress=False)
+        for k in names:
+            rows = np.array([u for _, u in out[k][1]])
+            state = sampled_bound(k).decode(eng, rows, 6.0)
+            np.testing.assert_array_equal(eng.evaluate(k, state), [v for v, _ in out[k][1]])

@@ -550,6 +550,25 @@ class SampledBound:
     #: joint angles and the state blocks named (as :meth:`term_args` gives them). A sampling
     #: pass evaluates those of all its bounds in one compiled call (:meth:`BoundsEngine.sample`).
     terms: ClassVar[tuple[tuple[str, tuple[str, ...]], ...]] = ()
+    #: Bounds of one family refine on one NLP (built once per engine): the same objective,
+    #: sense and constraints of the decision variables and of the NLP's parameter ``V``
+    #: (:meth:`nlp_speed`). None: the bound's own NLP.
+    nlp_family: ClassVar[str | None] = None
+
+    def nlp_speed(self, V_m: float) -> float:
+        """The value of the NLP's parameter ``V`` when this bound is refined at the joint speed bound ``V_m``.
+
+        Parameters
+        ----------
+        V_m : float
+            The joint speed bound [rad/s].
+
+        Returns
+        -------
+        float
+            ``V_m`` (K_c: 1, its speeds are unit directions on the same sphere constraint as mu's).
+        """
+        return V_m
 
     @property
     def needs_speed(self) -> bool:
@@ -797,19 +816,18 @@ class CoriolisBound(SampledBound):
     def _speeds(self, U: NDArray[np.float64], V_m: float) -> NDArray[np.float64]:
         raise NotImplementedError
 
-    def _radius2(self, V: ca.SX) -> ca.SX | float:
-        raise NotImplementedError
-
     def decode(self, engine: BoundsEngine, U: NDArray[np.float64], V_m: float, *,
                points: NDArray[np.float64] | None = None) -> State:
         st = super().decode(engine, U, V_m, points=points)
         st[self.blocks[0]] = self._speeds(U, V_m)
         return st
 
+    nlp_family = "coriolis"
+
     def objective(self, engine: BoundsEngine, nlp: RefinementNLP) -> ca.SX:
         vel = nlp.add(self.blocks[0], 3, -ca.inf, ca.inf)
         u = nlp.add("u", 3, -1.0, 1.0)
-        nlp.norm_le(vel, self._radius2(nlp.V), equal=True)
+        nlp.norm_le(vel, nlp.V**2, equal=True)
         nlp.norm_le(u, 1.0, equal=True)
         return ca.sumsqr(nlp.functions.coriolis_matrix(nlp.q, vel) @ u)
 
@@ -833,7 +851,7 @@ class CoriolisGain(CoriolisBound):
     def _speeds(self, U: NDArray[np.float64], V_m: float) -> NDArray[np.float64]:
         return _sphere(U[:, 3:5])
 
-    def _radius2(self, V: ca.SX) -> ca.SX | float:
+    def nlp_speed(self, V_m: float) -> float:
         return 1.0
 
     def term_args(self, state: State) -> State:
@@ -865,9 +883,6 @@ class CoriolisSpeedBound(CoriolisBound):
 
     def _speeds(self, U: NDArray[np.float64], V_m: float) -> NDArray[np.float64]:
         return V_m * _sphere(U[:, 4:6])
-
-    def _radius2(self, V: ca.SX) -> ca.SX | float:
-        return V**2
 
     def evaluate(self, engine: BoundsEngine, state: State, Q: NDArray[np.float64],
                  shared: dict[str, Any] | None) -> NDArray[np.float64]:
@@ -1029,6 +1044,7 @@ class BoundsEngine:
         self.mismatch = mismatch if mismatch is not None else Mismatch.default()
         self._box = self.mismatch.parameter_box(model.params)
         self._nlps: dict[str, tuple[ca.Function, dict[str, Any]]] = {}
+        self._solvers: dict[str, ca.Function] = {}
         self._memo: dict[tuple[Any, ...], Bound] = {}
         self._d_fun: ca.Function | None = None
         self._d_mapped: dict[int, ca.Function] = {}
@@ -1275,23 +1291,33 @@ class BoundsEngine:
 
     # ------------------------------------------------------------ refinement
     def _nlp(self, name: str) -> tuple[ca.Function, dict[str, Any]]:
-        """The refinement solver of bound ``name`` and its boxes (built once per engine)."""
+        """The refinement solver of bound ``name`` and its boxes (built once per engine and NLP family).
+
+        The objective is ``sense * objective / scale`` (+1 minimise, -1 maximise; the scale,
+        the objective at the start, is the NLP's parameter after ``V``: IPOPT works on O(1)
+        numbers); the bounds of one :attr:`SampledBound.nlp_family` share the solver (K_c
+        and mu: the same sphere constraint of the speeds, K_c's radius ``V = 1``).
+        """
         cached = self._nlps.get(name)
         if cached is not None:
             return cached
         bound = sampled_bound(name)
+        family = bound.nlp_family or name
+        solver = self._solvers.get(family)
         nlp = RefinementNLP(self)
         obj = bound.objective(self, nlp)
-        z = ca.vertcat(*nlp.blocks.values())
-        sense = -1.0 if bound.sense == "max" else 1.0
-        scale = ca.SX.sym("scale")  # the objective at the start: IPOPT works on O(1) numbers
-        prob = {"x": z, "f": ca.cse(sense * obj / scale), "p": ca.vertcat(nlp.V, scale),
-                "g": ca.vertcat(*nlp.g) if nlp.g else ca.SX(0, 1)}
-        solver = ca.nlpsol(f"refine_{name}", "ipopt", prob, _IPOPT)
-        if self.compiled_refinement:
-            solver = _compiled_solver(solver, f"refine_{name}")
+        if solver is None:
+            z = ca.vertcat(*nlp.blocks.values())
+            sense = -1.0 if bound.sense == "max" else 1.0
+            scale = ca.SX.sym("scale")  # the objective at the start: IPOPT works on O(1) numbers
+            prob = {"x": z, "f": ca.cse(sense * obj / scale), "p": ca.vertcat(nlp.V, scale),
+                    "g": ca.vertcat(*nlp.g) if nlp.g else ca.SX(0, 1)}
+            solver = ca.nlpsol(f"refine_{family}", "ipopt", prob, _IPOPT)
+            if self.compiled_refinement:
+                solver = _compiled_solver(solver, f"refine_{family}")
+            self._solvers[family] = solver
         sizes = {k: int(v.numel()) for k, v in nlp.blocks.items()}
-        meta = {"sizes": sizes, "lbx": nlp.lbx, "ubx": nlp.ubx, "lbg": nlp.lbg, "ubg": nlp.ubg}
+        meta = {"sizes": sizes, "lbx": nlp.lbx, "ubx": nlp.ubx, "lbg": nlp.lbg, "ubg": nlp.ubg, "family": family}
         self._nlps[name] = (solver, meta)
         return solver, meta
 
@@ -1319,8 +1345,8 @@ class BoundsEngine:
                     V_m: float | None = None) -> dict[str, list[tuple[float, dict[str, NDArray[np.float64]]]]]:
         """:meth:`refine` of several bounds, their IPOPT solves on :attr:`refine_threads` threads.
 
-        Each bound's solver runs on one thread (its lane), the bounds spread over the lanes
-        by their work (starts times the size of the NLP's Hessian); building the NLPs,
+        Each solver runs on one thread (its lane; the bounds of an NLP family share their
+        solver and lane), the bounds spread over the lanes by their work (starts times the size of the NLP's Hessian); building the NLPs,
         preparing the starts and evaluating the optima stay on the calling thread, so that
         only finished numeric CasADi Functions run concurrently. The bounds with the most
         starts are built first, so that the longest lane starts early. Each solve is the
@@ -1345,9 +1371,10 @@ class BoundsEngine:
         load = [0.0] * lanes
         pending: dict[str, list[Any]] = {k: [] for k in starts}
         try:
+            lane_of: dict[str, int] = {}  # one lane per solver: the bounds of a family share theirs
             for k in order:
                 solver, meta = self._nlp(k)
-                lane = int(np.argmin(load))
+                lane = lane_of.setdefault(meta["family"], int(np.argmin(load)))
                 load[lane] += len(starts[k]) * _solve_work(solver)
                 for start in starts[k]:
                     args = self._solver_args(k, start, V, meta)
@@ -1374,7 +1401,7 @@ class BoundsEngine:
                 parts.append(st[key][0])
         start_value = float(bound.evaluate(self, st, Q, None)[0])
         obj_scale = bound.objective_scale(start_value)
-        return {"x0": np.concatenate(parts), "p": [V, max(obj_scale, 1e-300)], "lbx": meta["lbx"],
+        return {"x0": np.concatenate(parts), "p": [bound.nlp_speed(V), max(obj_scale, 1e-300)], "lbx": meta["lbx"],
                 "ubx": meta["ubx"], "lbg": meta["lbg"], "ubg": meta["ubg"]}
 
     def _optimum(self, name: str, sol: Mapping[str, Any], V: float) -> tuple[float, dict[str, NDArray[np.float64]]] | None:

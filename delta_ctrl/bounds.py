@@ -1044,7 +1044,7 @@ class BoundsEngine:
         self.mismatch = mismatch if mismatch is not None else Mismatch.default()
         self._box = self.mismatch.parameter_box(model.params)
         self._nlps: dict[str, tuple[ca.Function, dict[str, Any]]] = {}
-        self._solvers: dict[str, ca.Function] = {}
+        self._solvers: dict[tuple[str, int], ca.Function] = {}
         self._memo: dict[tuple[Any, ...], Bound] = {}
         self._d_fun: ca.Function | None = None
         self._d_mapped: dict[int, ca.Function] = {}
@@ -1303,23 +1303,36 @@ class BoundsEngine:
             return cached
         bound = sampled_bound(name)
         family = bound.nlp_family or name
-        solver = self._solvers.get(family)
+        solver = self._solvers.get((family, 0))
         nlp = RefinementNLP(self)
         obj = bound.objective(self, nlp)
         if solver is None:
-            z = ca.vertcat(*nlp.blocks.values())
-            sense = -1.0 if bound.sense == "max" else 1.0
-            scale = ca.SX.sym("scale")  # the objective at the start: IPOPT works on O(1) numbers
-            prob = {"x": z, "f": ca.cse(sense * obj / scale), "p": ca.vertcat(nlp.V, scale),
-                    "g": ca.vertcat(*nlp.g) if nlp.g else ca.SX(0, 1)}
-            solver = ca.nlpsol(f"refine_{family}", "ipopt", prob, _IPOPT)
-            if self.compiled_refinement:
-                solver = _compiled_solver(solver, f"refine_{family}")
-            self._solvers[family] = solver
+            solver = self._solvers[(family, 0)] = self._solver(bound, family, nlp, obj)
         sizes = {k: int(v.numel()) for k, v in nlp.blocks.items()}
         meta = {"sizes": sizes, "lbx": nlp.lbx, "ubx": nlp.ubx, "lbg": nlp.lbg, "ubg": nlp.ubg, "family": family}
         self._nlps[name] = (solver, meta)
         return solver, meta
+
+    def _solver(self, bound: SampledBound, family: str, nlp: RefinementNLP, obj: ca.SX) -> ca.Function:
+        """An IPOPT solver of the refinement NLP ``nlp`` with objective ``obj`` (see :meth:`_nlp`)."""
+        z = ca.vertcat(*nlp.blocks.values())
+        sense = -1.0 if bound.sense == "max" else 1.0
+        scale = ca.SX.sym("scale")  # the objective at the start: IPOPT works on O(1) numbers
+        prob = {"x": z, "f": ca.cse(sense * obj / scale), "p": ca.vertcat(nlp.V, scale),
+                "g": ca.vertcat(*nlp.g) if nlp.g else ca.SX(0, 1)}
+        solver = ca.nlpsol(f"refine_{family}", "ipopt", prob, _IPOPT)
+        return _compiled_solver(solver, f"refine_{family}") if self.compiled_refinement else solver
+
+    def _replica(self, name: str, i: int) -> ca.Function:
+        """Another solver of bound ``name``'s NLP, the same as :meth:`_nlp`'s (built once per engine), for
+        lane ``i`` >= 1: a solver never runs on two threads at once."""
+        bound = sampled_bound(name)
+        family = bound.nlp_family or name
+        solver = self._solvers.get((family, i))
+        if solver is None:
+            nlp = RefinementNLP(self)
+            solver = self._solvers[(family, i)] = self._solver(bound, family, nlp, bound.objective(self, nlp))
+        return solver
 
     def refine(self, name: str, starts: Sequence[dict[str, NDArray[np.float64]]], *,
                V_m: float | None = None) -> list[tuple[float, dict[str, NDArray[np.float64]]]]:
@@ -1346,7 +1359,9 @@ class BoundsEngine:
         """:meth:`refine` of several bounds, their IPOPT solves on :attr:`refine_threads` threads.
 
         Each solver runs on one thread (its lane; the bounds of an NLP family share their
-        solver and lane), the bounds spread over the lanes by their work (starts times the size of the NLP's Hessian); building the NLPs,
+        solver and lane; the bound with the most starts, l_d, spreads its starts over the
+        lanes, on a copy of its solver each); the other bounds spread over the lanes by
+        their work (starts times the size of the NLP's Hessian); building the NLPs,
         preparing the starts and evaluating the optima stay on the calling thread, so that
         only finished numeric CasADi Functions run concurrently. The bounds with the most
         starts are built first, so that the longest lane starts early. Each solve is the
@@ -1366,7 +1381,12 @@ class BoundsEngine:
         """
         V = float(V_m) if V_m is not None else 1.0
         order = sorted((k for k in starts if starts[k]), key=lambda k: -len(starts[k]))
-        lanes = max(1, min(self.refine_threads, len(order)))
+        # the bound with more starts than any other (l_d) spreads them over the lanes, each lane
+        # solving on its own copy of the solver (:meth:`_replica`): otherwise its lane is the
+        # critical path (the envelope's l_d from two starts; certify's six l_d starts)
+        split = bool(order) and len(starts[order[0]]) >= 2 and all(
+            len(starts[order[0]]) > len(starts[k]) for k in order[1:])
+        lanes = max(1, min(self.refine_threads, max(len(order), len(starts[order[0]]) if split else 0)))
         pools = [ThreadPoolExecutor(1, thread_name_prefix=f"refine{i}") for i in range(lanes)] if lanes > 1 else []
         load = [0.0] * lanes
         pending: dict[str, list[Any]] = {k: [] for k in starts}
@@ -1374,12 +1394,18 @@ class BoundsEngine:
             lane_of: dict[str, int] = {}  # one lane per solver: the bounds of a family share theirs
             for k in order:
                 solver, meta = self._nlp(k)
-                lane = lane_of.setdefault(meta["family"], int(np.argmin(load)))
-                load[lane] += len(starts[k]) * _solve_work(solver)
-                for start in starts[k]:
+                spread = split and k == order[0] and lanes > 1
+                lane = 0 if spread else lane_of.setdefault(meta["family"], int(np.argmin(load)))
+                for j, start in enumerate(starts[k]):
+                    if spread:
+                        lane = j % lanes
+                    lane_solver = self._replica(k, lane) if spread and lane > 0 else solver
+                    load[lane] += _solve_work(lane_solver)
                     args = self._solver_args(k, start, V, meta)
-                    call = functools.partial(run_solver, functools.partial(solver, **args), solver.stats)
+                    call = functools.partial(run_solver, functools.partial(lane_solver, **args), lane_solver.stats)
                     pending[k].append(pools[lane].submit(call) if pools else _Done(call()))
+                if spread:
+                    lane_of[meta["family"]] = 0
             return {k: [r for sol in pending[k] if (r := self._optimum(k, sol.result(), V)) is not None]
                     for k in starts}
         finally:

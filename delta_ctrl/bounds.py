@@ -1119,19 +1119,27 @@ class BoundsEngine:
         return getattr(self.model.functions, fn)(q, *args)
 
     def _terms_function(self, names: tuple[str, ...], args: Mapping[str, State]
-                        ) -> tuple[ca.Function, list[tuple[str, str]], dict[str, list[int]]]:
-        """One Function of the terms of bounds ``names`` (built and compiled once per engine).
+                        ) -> tuple[ca.Function, list[tuple[str, str]], dict[str, list[int]], str, int]:
+        """One Function of a sampling pass over bounds ``names`` (built and compiled once per engine).
 
-        Its inputs are q and the blocks of each bound's terms (``(name, block)``, in order),
-        its outputs each distinct term (a term of q alone, M or G, once for all bounds);
-        common subexpressions are computed once (the kinematics of q serve M, C, G and d).
-        Each output is the same computation as the term's own Function, so the values are too.
+        Its inputs are the workspace point p and the blocks of each bound's terms (``(name,
+        block)``, in order). Its outputs are first those of the workspace's validation of p
+        (:meth:`DeltaModel.checked_outputs` of ``ik`` for plate positions, with the joint
+        angles first, or of ``conditioning`` for joint angles), then each distinct term of
+        the joint angles (a term of q alone, M or G, once for all bounds). Common
+        subexpressions are computed once (the kinematics of q serve the validation, M, C, G
+        and d). Each output is the same computation as that of its own Function (the
+        validation's, the term's), so the values are too.
         """
         cached = self._terms_fns.get(names)
         if cached is not None:
             return cached
-        q = ca.SX.sym("q", 3)
-        syms, keys, outs = [q], [], []
+        checker = "ik" if self.workspace.space == "cartesian" else "conditioning"
+        p = ca.SX.sym("p", 3)
+        outs = self.model.checked_outputs(checker, [p])
+        n_check = len(outs)
+        q = outs[0] if checker == "ik" else p
+        syms, keys = [p], []
         layout: dict[str, list[int]] = {}
         of_q: dict[str, int] = {}
         for k in names:
@@ -1144,11 +1152,11 @@ class BoundsEngine:
                 syms += block_syms
                 keys += [(k, b) for b in blocks]
                 outs.append(self._term_expr(fn, q, *block_syms))
-                layout[k].append(len(outs) - 1)
+                layout[k].append(len(outs) - 1 - n_check)
                 if not blocks:
-                    of_q[fn] = len(outs) - 1
+                    of_q[fn] = len(outs) - 1 - n_check
         fn = ca.Function("bound_terms_" + "_".join(names), syms, ca.cse(outs))
-        entry = (_compile(fn, self.model.jit), keys, layout)
+        entry = (_compile(fn, self.model.jit), keys, layout, checker, n_check)
         self._terms_fns[names] = entry
         return entry
 
@@ -1161,15 +1169,24 @@ class BoundsEngine:
             fn = self._terms_mapped[(names, n)] = base.map(n, "thread", threads) if threads > 1 else base.map(n)
         return fn
 
-    def _sample_terms(self, names: tuple[str, ...], states: Mapping[str, State], Q: NDArray[np.float64],
-                      shared: dict[Any, Any]) -> None:
-        """Evaluate the terms of all bounds ``names`` at a batch in one call; put each bound's in ``shared``."""
+    def _sample_terms(self, names: tuple[str, ...], states: Mapping[str, State], P: NDArray[np.float64],
+                      shared: dict[Any, Any]) -> NDArray[np.float64]:
+        """Validate the points ``P`` and evaluate the terms of all bounds ``names`` there, in one call.
+
+        Each bound's terms go into ``shared``; the joint angles of ``P`` are returned (as
+        :meth:`Workspace.joint_angles`, which raises the same errors on the same points).
+        """
         args = {k: sampled_bound(k).term_args(states[k]) for k in names}
-        fn, keys, layout = self._terms_function(names, args)
-        res = evaluate_blocks(lambda m: self._terms_map(names, m), [Q] + [args[k][b] for k, b in keys], _BLOCK)
-        outs = [_unstack(r, len(Q)) for r in res]
+        fn, keys, layout, checker, n_check = self._terms_function(names, args)
+        points = self.model.batch_inputs(checker, [P])
+        res = evaluate_blocks(lambda m: self._terms_map(names, m), points + [args[k][b] for k, b in keys], _BLOCK)
+        Q = self.model.batch_result(checker, points, res[:n_check])
+        if checker != "ik":
+            Q = points[0].copy()
+        outs = [_unstack(r, len(P)) for r in res[n_check:]]
         for k in names:
             shared[("terms", k)] = [outs[i] for i in layout[k]]
+        return Q
 
     # ------------------------------------------------------------ states
     def evaluate(self, name: str, state: dict[str, NDArray[np.float64]],
@@ -1257,11 +1274,12 @@ class BoundsEngine:
         fused = tuple(k for k, b in bounds.items() if b.terms)
         for U in sobol_chunks(dim, n, _CHUNK, seed=seed):
             P = self.workspace.from_unit(U[:, :3])
-            Q = self.workspace.joint_angles(self.model, P)
             shared: dict[Any, Any] = {}
             states = {k: bound.decode(self, U, V_m if V_m is not None else 1.0, points=P) for k, bound in bounds.items()}
-            if fused:
-                self._sample_terms(fused, states, Q, shared)
+            if fused:  # the points validated and the bounds' terms evaluated in one call
+                Q = self._sample_terms(fused, states, P, shared)
+            else:
+                Q = self.workspace.joint_angles(self.model, P)
             for k, bound in bounds.items():
                 st = states[k]
                 vals = sign[k] * bound.evaluate(self, st, Q, shared)

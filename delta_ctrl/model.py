@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 import casadi as ca
 import numpy as np
@@ -659,18 +660,39 @@ class DeltaModel:
             base_name = name[: -len("#checked")]
             base: ca.Function = getattr(self.functions, base_name)
             syms = [ca.SX.sym(base.name_in(i), base.size_in(i)) for i in range(base.n_in())]
-            outs = list(base.call(syms))
-            if base_name == "ik":
-                outs += list(self.functions.ik_conditioning(syms[0]))
-                outs += list(self.functions.conditioning(outs[0]))
-            else:
-                outs += list(self.functions.conditioning(syms[0]))
+            outs = self.checked_outputs(base_name, syms)
             expr_fn = ca.Function(base_name + "_checked", syms, [ca.cse(o) for o in outs])
         else:
             expr_fn = getattr(self.functions, name)
         fn = compile_functions([expr_fn], f"delta_ctrl_{expr_fn.name()}", ("-O2",))[0] if self.jit else expr_fn
         self._compiled_cache[name] = fn
         return fn
+
+    def checked_outputs(self, name: str, args: list[ca.SX]) -> list[ca.SX]:
+        """The outputs of ``functions.<name>`` at ``args`` followed by those that validate the points.
+
+        For ``ik``: ``ratio, side`` and the conditioning at the solution; otherwise the
+        conditioning of the first argument (joint angles). :meth:`batch_result` checks them.
+
+        Parameters
+        ----------
+        name : str
+            A field of :class:`ModelFunctions`.
+        args : list of casadi.SX
+            Its inputs.
+
+        Returns
+        -------
+        list of casadi.SX
+            The function's outputs, then the validating ones.
+        """
+        outs = list(getattr(self.functions, name).call(args))
+        if name == "ik":
+            outs += list(self.functions.ik_conditioning(args[0]))
+            outs += list(self.functions.conditioning(outs[0]))
+        else:
+            outs += list(self.functions.conditioning(args[0]))
+        return outs
 
     def mapped(self, name: str, n: int, *, checked: bool = False) -> ca.Function:
         """``self.functions.<name>`` mapped over ``n`` points on two threads (cached).
@@ -717,6 +739,32 @@ class DeltaModel:
         ndarray
             Shape (N, 3) for vector outputs, (N, 3, 3) for matrices, (N,) for scalars.
         """
+        arrays = self.batch_inputs(name, args)
+        res = evaluate_blocks(lambda k: self.mapped(name, k, checked=check), arrays, _BLOCK)
+        return self.batch_result(name, arrays, res, check=check)
+
+    def batch_inputs(self, name: str, args: Sequence[ArrayLike]) -> list[NDArray[np.float64]]:
+        """The inputs of :meth:`batch` as (N, 3) float arrays, validated.
+
+        Parameters
+        ----------
+        name : str
+            A field of :class:`ModelFunctions` taking (n, 3) arrays.
+        args : sequence of array_like, shape (N, 3)
+            One row per point for each input of the function.
+
+        Returns
+        -------
+        list of ndarray
+            The inputs, shape (N, 3) each.
+
+        Raises
+        ------
+        ConfigError
+            For an unknown function, or one that does not take (n, 3) arrays only.
+        WorkspaceError
+            For inputs of the wrong shape, not finite or out of range (naming the point).
+        """
         names = [f.name for f in dataclasses.fields(ModelFunctions)]
         if not isinstance(name, str) or name not in names:
             raise ConfigError(f"batch: unknown function {name!r} (known: {', '.join(names)})")
@@ -750,7 +798,35 @@ class DeltaModel:
                 reason = (f"argument {k + 1} ({kind}) = {_fmt(a[i])} is outside "
                           f"[-{_MAX_ABS[kind]:g}, {_MAX_ABS[kind]:g}] {_UNIT[kind]}")
                 raise WorkspaceError(f"point {i}: {reason}", index=i, reason=reason)
-        res = evaluate_blocks(lambda k: self.mapped(name, k, checked=check), arrays, _BLOCK)
+        return arrays
+
+    def batch_result(self, name: str, arrays: list[NDArray[np.float64]], res: list[NDArray[np.float64]], *,
+                     check: bool = True) -> NDArray[np.float64]:
+        """:meth:`batch`'s result from the mapped outputs ``res``, the points validated when ``check``.
+
+        Parameters
+        ----------
+        name : str
+            A field of :class:`ModelFunctions`.
+        arrays : list of ndarray
+            The inputs (:meth:`batch_inputs`).
+        res : list of ndarray
+            The outputs of the mapped function (points side by side), with the validating
+            ones of :meth:`checked_outputs` after them when ``check``.
+        check : bool, optional
+            Validate every point: the first bad one raises.
+
+        Returns
+        -------
+        ndarray
+            Shape (N, 3) for vector outputs, (N, 3, 3) for matrices, (N,) for scalars.
+
+        Raises
+        ------
+        WorkspaceError
+            Naming the first point that is unreachable, near a singularity or not finite.
+        """
+        n = arrays[0].shape[0]
         n_out = getattr(self.functions, name).n_out()
         if check:
             diag = res[n_out:]

@@ -18,7 +18,7 @@ from delta_ctrl import DeltaModel
 from delta_ctrl.bounds import BoundsEngine, alpha_bound, compute_bounds
 from delta_ctrl.errors import ConfigError, WorkspaceError
 from delta_ctrl.mismatch import Mismatch
-from delta_ctrl.workspace import BoxRegion, Workspace
+from delta_ctrl.workspace import BoxRegion, JointBoxRegion, Workspace, sobol
 
 V_M = 8.0
 SAMPLES = 2**14
@@ -350,11 +350,20 @@ def test_the_sampling_pass_gives_each_bound_its_own_values(model: DeltaModel) ->
     from delta_ctrl.bounds import sampled_bound
 
     names = ["beta1", "beta2", "K_c", "K_G", "mu", "l_d"]
+    q0 = model.home()
     for eng in (BoundsEngine(model),
                 BoundsEngine(model, Workspace(region=BoxRegion(-0.1, 0.1, -0.1, 0.1, -0.45, -0.35)),
-                             dataclasses.replace(Mismatch.default(), acceleration_bound=30.0))):
+                             dataclasses.replace(Mismatch.default(), acceleration_bound=30.0)),
+                BoundsEngine(model, Workspace(region=JointBoxRegion(q_min=tuple(q0 - 0.1), q_max=tuple(q0 + 0.1))))):
         out = eng.sample(names, 3000, V_m=6.0, show_progress=False)
         for k in names:
             rows = np.array([u for _, u in out[k][1]])
             state = sampled_bound(k).decode(eng, rows, 6.0)
             np.testing.assert_array_equal(eng.evaluate(k, state), [v for v, _ in out[k][1]])
+    # and the points are validated as Workspace.joint_angles validates them: the same error
+    far = BoundsEngine(model, Workspace(region=BoxRegion(-0.6, 0.6, -0.6, 0.6, -0.47, -0.33)))
+    with pytest.raises(WorkspaceError) as by_pass:
+        far.sample(names, 2000, V_m=6.0, show_progress=False)
+    with pytest.raises(WorkspaceError) as by_workspace:
+        far.workspace.joint_angles(model, far.workspace.from_unit(sobol(21, 2000)))  # the same points
+    assert str(by_pass.value) == str(by_workspace.value)

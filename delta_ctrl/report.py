@@ -1279,22 +1279,142 @@ _INLINE_SVG = re.compile(r"<svg\b.*?</svg>", re.S)
 
 
 def _svg_as_images(html_text: str) -> str:
-    """The HTML with each inline ``<svg>`` as an ``<img>`` of the same SVG (a data URI).
+    """The HTML with each inline ``<svg>`` as an ``<img>`` of the same figure (a data URI).
 
     WeasyPrint draws both with the same SVG renderer, and the pages come out the same (checked
     pixel by pixel on the design report); but an inline SVG's elements also go through the
     HTML style cascade (about 15 000 of them in the report), which the image skips: a quarter
-    of the PDF's time. The figure CSS applies to ``figure img`` as to ``figure svg``.
+    of the PDF's time. The figure CSS applies to ``figure img`` as to ``figure svg``. Each
+    image is the figure in the form WeasyPrint reads fastest (:func:`_svg_for_weasyprint`).
     """
     import base64  # noqa: PLC0415
 
+    parse = _declarations_parser()
+
     def image(m: re.Match[str]) -> str:
-        svg = m.group(0)
-        if 'xmlns="http://www.w3.org/2000/svg"' not in svg[: svg.index(">")]:
-            svg = svg.replace("<svg", '<svg xmlns="http://www.w3.org/2000/svg"', 1)
+        svg = _svg_for_weasyprint(m.group(0), parse)
         return '<img alt="" src="data:image/svg+xml;base64,' + base64.b64encode(svg.encode("utf-8")).decode("ascii") + '">'
 
     return _INLINE_SVG.sub(image, html_text)
+
+
+_SVG_NS = "http://www.w3.org/2000/svg"
+
+
+def _declarations_parser() -> Callable[[str], tuple[tuple[tuple[str, str], ...], tuple[tuple[str, str], ...]]] | None:
+    """WeasyPrint's own parser of CSS declarations (``style`` attributes), memoised; None if absent.
+
+    Matplotlib writes a few dozen distinct ``style`` strings over thousands of elements; the
+    memo parses each once. Being WeasyPrint's parser, it gives the values WeasyPrint's SVG
+    cascade would give.
+    """
+    import functools  # noqa: PLC0415
+
+    try:
+        from weasyprint.svg.css import parse_declarations  # noqa: PLC0415
+    except ImportError:  # another WeasyPrint: the figures go as they are
+        return None
+
+    @functools.lru_cache(maxsize=None)
+    def parse(text: str) -> tuple[tuple[tuple[str, str], ...], tuple[tuple[str, str], ...]]:
+        normal, important = parse_declarations(text)
+        return tuple(normal), tuple(important)
+
+    return parse
+
+
+def _svg_for_weasyprint(svg: str, parse: Callable[[str], Any] | None = None) -> str:
+    """A matplotlib SVG as WeasyPrint draws it fastest, with every element drawn the same.
+
+    WeasyPrint's SVG renderer (pure Python) spends most of a figure's time per element:
+    parsing each element's ``style`` attribute, matching the document's stylesheet against
+    it, walking groups that carry nothing. Here each element's declarations are written as
+    presentation attributes, in the order of precedence of WeasyPrint's cascade (the
+    element's attributes, then the stylesheet's rules, then its ``style``), so that the
+    cascade finds the same values without parsing anything; then the stylesheet, the
+    metadata (never drawn) and the groups without attributes (matplotlib's ``<g id=...>``
+    around each artist; they set no state, and nothing refers to them) are dropped, their
+    children taking their place.
+    The figure in the HTML is not touched. Drawn, the pages are the same pixel for pixel (the
+    design report's 29 pages at 110 dpi were compared), and a test holds WeasyPrint's
+    cascaded attributes of every drawn element equal.
+
+    Anything this does not recognise (a stylesheet other than rules for ``*``, an
+    ``!important``, WeasyPrint without its declarations parser) leaves the SVG as it is.
+
+    Parameters
+    ----------
+    svg : str
+        One ``<svg>...</svg>`` element, as :func:`~delta_ctrl.plotting.figure_svg` writes it.
+    parse : callable, optional
+        :func:`_declarations_parser` (memoised across the figures of a report).
+
+    Returns
+    -------
+    str
+        The SVG document (with its namespace declaration).
+    """
+    import xml.etree.ElementTree as ET  # noqa: PLC0415
+
+    if 'xmlns="http://www.w3.org/2000/svg"' not in svg[: svg.index(">")]:
+        svg = svg.replace("<svg", '<svg xmlns="http://www.w3.org/2000/svg"', 1)
+    parse = parse if parse is not None else _declarations_parser()
+    if parse is None:
+        return svg
+    try:
+        root = ET.fromstring(svg)
+    except ET.ParseError:
+        return svg
+    q = {tag: f"{{{_SVG_NS}}}{tag}" for tag in ("style", "metadata", "g", "text")}
+    rules: list[tuple[str, str]] = []
+    for parent in list(root.iter()):
+        for child in list(parent):
+            if child.tag == q["style"]:
+                m = re.fullmatch(r"\s*\*\s*\{([^{}]*)\}\s*", child.text or "")
+                if m is None or child.get("type", "text/css") != "text/css":
+                    return svg
+                normal, important = parse(m.group(1))
+                if important:
+                    return svg
+                rules += normal
+                parent.remove(child)
+            elif child.tag == q["metadata"]:
+                parent.remove(child)
+    names = {name for name, _ in rules}
+    referenced = set(re.findall(r"#([^\s\"')]+)", svg))  # ids a <use> or url(#...) may name
+
+    def lean(e: Any) -> bool:
+        style = e.attrib.pop("style", None)
+        normal, important = parse(style) if style else ((), ())
+        if important:
+            return False
+        for name, value in (*rules, *normal):
+            e.set(name, value)
+        kids = list(e)
+        if not all(lean(k) for k in kids):
+            return False
+        if e.tag != q["text"]:  # text keeps its structure (whitespace, tspans)
+            flat, hoisted = [], False
+            for k in kids:
+                bare = (k.tag == q["g"] and set(k.attrib) <= names | {"id"} and k.get("id") not in referenced
+                        and not (k.text or "").strip()
+                        and all(k.get(n) == v for n, v in rules if n in k.attrib))
+                flat.extend(list(k) if bare else [k])
+                hoisted = hoisted or bare
+            if hoisted:
+                for k in kids:
+                    e.remove(k)
+                e.extend(flat)
+        return True
+
+    if not lean(root):
+        return svg
+    prefix = f"{{{_SVG_NS}}}"
+    for e in root.iter():  # SVG's namespace as the default one (ElementTree would write ns0: before each tag)
+        if e.tag.startswith(prefix):
+            e.tag = e.tag[len(prefix):]
+    root.set("xmlns", _SVG_NS)
+    return ET.tostring(root, encoding="unicode")
 
 
 def parse_formats(formats: str | Iterable[str]) -> tuple[str, ...]:

@@ -564,9 +564,11 @@ def mean_interval(values: ArrayLike, level: float = 0.95) -> tuple[float, float]
     mean = float(x.mean())
     if x.size == 1:
         return mean, 0.0
-    from scipy.stats import t as student_t  # noqa: PLC0415
+    # Student's t quantile by scipy.special (what scipy.stats.t.ppf evaluates, bit for bit),
+    # without importing scipy.stats (about 1 s of a fresh process)
+    from scipy.special import stdtrit  # noqa: PLC0415
 
-    hw = float(student_t.ppf(0.5 + level / 2.0, x.size - 1) * x.std(ddof=1) / np.sqrt(x.size))
+    hw = float(stdtrit(x.size - 1, 0.5 + level / 2.0) * x.std(ddof=1) / np.sqrt(x.size))
     return mean, hw
 
 

@@ -109,3 +109,21 @@ def test_compare_bad_input_exits_2(capsys: pytest.CaptureFixture[str], tmp_path)
     with pytest.raises(SystemExit) as exc:  # argparse: the type states the range
         main(["compare", "--case", "1", "--ensemble", "0"])
     assert exc.value.code == 2
+
+
+def test_mean_interval_is_students_t_interval() -> None:
+    """The half-width against scipy.stats.t.ppf (the independent reference), tolerance 0:
+    mean_interval evaluates the same quantile through scipy.special."""
+    import numpy as np
+    from scipy.stats import t as student_t
+
+    from delta_ctrl.compare import mean_interval
+
+    rng = np.random.default_rng(3)
+    for n in (2, 3, 16, 101):
+        x = rng.normal(1.0, 0.2, n)
+        for level in (0.9, 0.95, 0.99):
+            mean, hw = mean_interval(x, level)
+            assert mean == float(x.mean())
+            assert hw == float(student_t.ppf(0.5 + level / 2.0, n - 1) * x.std(ddof=1) / np.sqrt(n))
+    assert mean_interval([2.5]) == (2.5, 0.0)

@@ -74,6 +74,7 @@ __all__ = [
     "elsewhere_note",
     "render_html",
     "render_pdf",
+    "figure_pages_pdf",
     "write_report",
     "parse_formats",
     "terminal_progress",
@@ -202,6 +203,9 @@ class DesignReport:
     provenance: Provenance
     svg: dict[int, str] = field(default_factory=dict, repr=False, compare=False)
     """The figures rendered so far (SVG by figure id): a second rendering reuses them."""
+    pdf_helper: "_Partner | None" = field(default=None, repr=False, compare=False)
+    """The second process, kept to draw the figures of the PDF while this one draws the rest
+    (:func:`write_report`, once; it exits when the report is written or collected)."""
 
     @property
     def cases(self) -> dict[int, Any]:
@@ -379,6 +383,7 @@ def build_report(
                         todo, show=progress is not None, started=started) if n >= 2 and len(CASES) > 1 else None)
     # two processes: one thread each (numeric.thread_limit), the other core is the other's
     threads = thread_limit(1) if partner is not None else contextlib.nullcontext()
+    helper = None  # the partner, kept to draw the PDF's figures once the sections are built
     try:
         with threads:
             study = DesignStudy.compute(robot, gains, plant, mismatch=mismatch, settings=settings, progress=progress,
@@ -394,13 +399,19 @@ def build_report(
                 prov.elsewhere.update(partner.timings)  # its cases' stages, then its sections'
             svg: dict[int, str] = {}
             built = _build_sections(todo, study, timings, prov.elsewhere, svg, say, partner)
+            helper = partner if partner is not None and partner.drawing else None
     finally:
-        if partner is not None:
+        if partner is not None and partner is not helper:
             partner.close()
     for spec in specs:
         if spec.builder is None:
             built.append(Section(spec.anchor, spec.heading, provenance_blocks(study, prov)))
-    return DesignReport(study, built, prov, svg=svg)
+    report = DesignReport(study, built, prov, svg=svg, pdf_helper=helper)
+    if helper is not None:
+        import weakref  # noqa: PLC0415
+
+        weakref.finalize(report, helper.close)  # a report never written lets it go too
+    return report
 
 
 def _default_processes() -> int:
@@ -551,6 +562,8 @@ class _Partner:
         """The partner's stages [s] (the report's :attr:`Provenance.elsewhere`)."""
         self.building = False
         """Whether the partner builds sections (it holds the whole study)."""
+        self.drawing = False
+        """Whether the partner, its sections sent, waits to draw the PDF's figures (:meth:`figures`)."""
         self._finished = False
         self._conn, child = ctx.Pipe()
         self._process = ctx.Process(target=_partner_main, args=(child, self.counter, inputs, self.cases, todo,
@@ -615,13 +628,49 @@ class _Partner:
             Index in the sections to build to (section, SVGs, build seconds, SVG seconds).
         """
         message = self._receive()
-        self.building = False  # done: it exits
+        self.building = False  # done: it draws the PDF's figures if asked (figures), else exits
         self._finished = True
         if message is None:
             return {}
+        self.drawing = True
         done, stages = message
         self.timings.update(stages)
         return done  # type: ignore[no-any-return]
+
+    def figures(self, svgs: list[str], pv: "Provenance | None" = None) -> Callable[[], bytes | None]:
+        """Have the partner draw ``svgs`` as PDF pages (:func:`figure_pages_pdf`), meanwhile.
+
+        Parameters
+        ----------
+        svgs : list of str
+            The report's figures, in order.
+        pv : Provenance, optional
+            Where the wait (a stage of this process) and the partner's time (elsewhere) go.
+
+        Returns
+        -------
+        callable
+            Waits for the pages and returns them (None if the partner could not draw them).
+        """
+        self.drawing = False  # once
+        try:
+            self._conn.send(svgs)
+        except (OSError, ValueError):
+            return lambda: None
+
+        def wait() -> bytes | None:
+            t0 = time.perf_counter()
+            message = self._receive()
+            if pv is not None:
+                pv.timings[_WAIT_FIGURES] = pv.timings.get(_WAIT_FIGURES, 0.0) + time.perf_counter() - t0
+            if message is None:
+                return None
+            pages, seconds = message
+            if pv is not None:
+                pv.elsewhere["rendering: PDF figures (WeasyPrint)"] = seconds
+            return pages  # type: ignore[no-any-return]
+
+        return wait
 
     def close(self) -> None:
         """Wait for the partner to exit; end it at once if it is still at work (the report failed)."""
@@ -674,6 +723,18 @@ def _partner_main(conn: Any, counter: Any, inputs: dict[str, Any], cases: tuple[
                 except Exception:  # noqa: BLE001 - rebuilt by the first process, which raises it
                     break
             conn.send((done, {}))
+            with contextlib.suppress(ConfigError):  # loaded meanwhile; without it no figures are asked for
+                _weasyprint_html()
+            try:
+                svgs = conn.recv()  # the PDF's figures, or the end (the report is written or dropped)
+            except (EOFError, OSError):
+                return
+            t0 = time.perf_counter()
+            try:
+                pages = figure_pages_pdf(svgs)
+            except Exception:  # noqa: BLE001 - drawn by the first process instead
+                pages = None
+            conn.send((pages, time.perf_counter() - t0))
         finally:
             conn.close()
 
@@ -1245,13 +1306,21 @@ def _weasyprint_html() -> Any:
     return HTML
 
 
-def render_pdf(html_text: str) -> bytes:
+def render_pdf(html_text: str, figures: Callable[[list[str]], Callable[[], bytes | None]] | None = None) -> bytes:
     """The PDF of an HTML document, rendered by WeasyPrint (the same source as the HTML file).
 
     Parameters
     ----------
     html_text : str
         The HTML document (:func:`render_html`).
+    figures : callable, optional
+        Renders the document's figures elsewhere (another process), meanwhile: called with
+        the inline ``<svg>`` figures in order, it returns a function that waits for the PDF
+        of those figures, one page each (:func:`figure_pages_pdf`), or None when it failed.
+        The document is then laid out and drawn here with empty figures of the same size,
+        and each figure's page is placed where its figure is (:func:`_place_figures`): the
+        pages are the same, pixel for pixel, as drawn in one piece. Without it, or should
+        anything fail, everything is drawn here.
 
     Returns
     -------
@@ -1263,6 +1332,18 @@ def render_pdf(html_text: str) -> bytes:
     ConfigError
         If WeasyPrint (or its system libraries, Pango) cannot be loaded.
     """
+    with _quiet_weasyprint() as HTML:
+        if figures is not None:
+            svgs = _INLINE_SVG.findall(html_text)
+            placed = _render_around_figures(HTML, html_text, svgs, figures) if svgs else None
+            if placed is not None:
+                return placed
+        return HTML(string=_svg_as_images(html_text)).write_pdf()  # type: ignore[no-any-return]
+
+
+@contextlib.contextmanager
+def _quiet_weasyprint() -> Any:
+    """WeasyPrint's ``HTML`` class, its log at ERROR level meanwhile."""
     import logging  # noqa: PLC0415
 
     HTML = _weasyprint_html()
@@ -1270,9 +1351,182 @@ def render_pdf(html_text: str) -> bytes:
     level = log.level
     log.setLevel(logging.ERROR)
     try:
-        return HTML(string=_svg_as_images(html_text)).write_pdf()
+        yield HTML
     finally:
         log.setLevel(level)
+
+
+def _svg_size(svg: str) -> tuple[str, str, str | None] | None:
+    """The ``width``, ``height`` (with units) and ``viewBox`` of an ``<svg>`` element, or None."""
+    head = svg[: svg.index(">")]
+    got = [re.search(rf'\s{name}="([^"]*)"', head) for name in ("width", "height", "viewBox")]
+    if got[0] is None or got[1] is None:
+        return None
+    return got[0].group(1), got[1].group(1), got[2].group(1) if got[2] is not None else None
+
+
+def _css_px(length: str) -> float | None:
+    """A length of ``pt``, ``px`` or no unit in CSS pixels (96 per inch), or None."""
+    m = re.fullmatch(r"\s*([\d.]+)\s*(pt|px|)\s*", length)
+    if m is None:
+        return None
+    return float(m.group(1)) * (4.0 / 3.0 if m.group(2) == "pt" else 1.0)
+
+
+def _render_around_figures(HTML: Any, html_text: str, svgs: list[str],
+                           figures: Callable[[list[str]], Callable[[], bytes | None]]) -> bytes | None:
+    """The PDF with its figures drawn elsewhere and placed here (see :func:`render_pdf`); None on failure."""
+    import base64  # noqa: PLC0415
+
+    from weasyprint.layout.replaced import replacedbox_layout  # noqa: PLC0415
+
+    sizes = [_svg_size(svg) for svg in svgs]
+    if any(size is None or _css_px(size[0]) is None or _css_px(size[1]) is None for size in sizes):
+        return None
+    wait = figures(svgs)  # drawn elsewhere while this process lays out and draws the rest
+    count = iter(range(len(svgs)))
+
+    def empty(m: re.Match[str]) -> str:  # the same intrinsic size, nothing to draw
+        k = next(count)
+        width, height, box = sizes[k]  # type: ignore[misc]
+        view = f' viewBox="{box}"' if box else ""
+        svg = f'<svg xmlns="{_SVG_NS}" width="{width}" height="{height}"{view}></svg>'
+        return (f'<img alt="" id="pdf-figure-{k}" src="data:image/svg+xml;base64,'
+                + base64.b64encode(svg.encode("utf-8")).decode("ascii") + '">')
+
+    document = HTML(string=_INLINE_SVG.sub(empty, html_text)).render()
+    places: dict[int, tuple[int, float, float, float, float]] = {}  # figure: page, x, y, width, height [px]
+    for p, page in enumerate(document.pages):
+        for box in page._page_box.descendants():
+            element = getattr(box, "element", None)
+            ident = element.get("id", "") if element is not None and getattr(box, "replacement", None) else ""
+            if ident.startswith("pdf-figure-"):
+                width, height, x, y = replacedbox_layout(box)
+                places[int(ident[len("pdf-figure-"):])] = (p, x, y, width, height)
+    body = document.write_pdf()
+    pages = wait()
+    if pages is None or sorted(places) != list(range(len(svgs))):
+        return None
+    return _place_figures(body, pages, [places[k] for k in range(len(svgs))],
+                          [(_css_px(s[0]), _css_px(s[1])) for s in sizes])  # type: ignore[index,misc]
+
+
+def figure_pages_pdf(svgs: list[str]) -> bytes | None:
+    """One PDF page per figure, each the figure at its own size (the pages :func:`render_pdf` places).
+
+    Parameters
+    ----------
+    svgs : list of str
+        ``<svg>`` figures (:func:`~delta_ctrl.plotting.figure_svg`), each with a width and
+        height in pt or px.
+
+    Returns
+    -------
+    bytes or None
+        The PDF, page k the k-th figure filling the page; None if a figure has no size or the
+        pages did not come out one per figure.
+
+    Raises
+    ------
+    ConfigError
+        If WeasyPrint cannot be loaded.
+    """
+    import base64  # noqa: PLC0415
+
+    sizes = [_svg_size(svg) for svg in svgs]
+    px = [(_css_px(s[0]), _css_px(s[1])) if s is not None else (None, None) for s in sizes]
+    if any(w is None or h is None for w, h in px):
+        return None
+    parse = _declarations_parser()
+    css = ["html, body { margin: 0; padding: 0; } img { display: block; }"]
+    body = []
+    for k, (svg, (w, h)) in enumerate(zip(svgs, px)):
+        css.append(f"@page f{k} {{ size: {w!r}px {h!r}px; margin: 0; }} div.f{k} {{ page: f{k}; }}")
+        data = base64.b64encode(_svg_for_weasyprint(svg, parse).encode("utf-8")).decode("ascii")
+        body.append(f'<div class="f{k}"><img alt="" style="width: {w!r}px; height: {h!r}px" '
+                    f'src="data:image/svg+xml;base64,{data}"></div>')
+    with _quiet_weasyprint() as HTML:
+        document = HTML(string=f"<!DOCTYPE html><html><head><style>{' '.join(css)}</style></head>"
+                               f"<body>{''.join(body)}</body></html>").render()
+        if len(document.pages) != len(svgs):
+            return None
+        return document.write_pdf()  # type: ignore[no-any-return]
+
+
+def _place_figures(body: bytes, pages: bytes, places: list[tuple[int, float, float, float, float]],
+                   sizes: list[tuple[float, float]]) -> bytes | None:
+    """``body`` with page k of ``pages`` drawn at ``places[k]`` (page, x, y, width, height [CSS px]).
+
+    Each figure page becomes a form XObject (its content stream and resources as they are,
+    nothing re-parsed), drawn on its page scaled from its own size ``sizes[k]`` [px] to the
+    place's. WeasyPrint's pages draw in CSS pixels with y downwards under one transform at
+    the start of their content; that content is wrapped in q/Q, so that the placement is in
+    the page's own points. None when pypdf is not installed or a figure would be distorted.
+    """
+    import io  # noqa: PLC0415
+
+    try:
+        from pypdf import PdfReader, PdfWriter  # noqa: PLC0415
+        from pypdf.generic import ArrayObject, DecodedStreamObject, DictionaryObject, NameObject  # noqa: PLC0415
+    except ImportError:
+        return None
+    figs = PdfReader(io.BytesIO(pages))
+    writer = PdfWriter(clone_from=PdfReader(io.BytesIO(body)))
+    if len(figs.pages) != len(places):
+        return None
+    draws: dict[int, list[str]] = {}
+    for k, ((p, x, y, width, height), (w0, h0)) in enumerate(zip(places, sizes)):
+        sx, sy = width / w0, height / h0
+        if abs(sx - sy) > 1e-9 * sx:  # not the figure's own shape: would be drawn otherwise
+            return None
+        form = _form_xobject(figs.pages[k], writer)
+        if form is None:
+            return None
+        form = writer._add_object(form)
+        page = writer.pages[p]
+        resources = page["/Resources"].get_object()
+        xobjects = resources.get("/XObject")
+        if xobjects is None:
+            xobjects = DictionaryObject()
+            resources[NameObject("/XObject")] = xobjects
+        xobjects = xobjects.get_object()
+        name = f"/DeltaCtrlFigure{k}"
+        xobjects[NameObject(name)] = form
+        top = float(page.mediabox.top)
+        draws.setdefault(p, []).append(f"q {sx:.9g} 0 0 {sy:.9g} {0.75 * x:.9g} "
+                                       f"{top - 0.75 * (y + height):.9g} cm {name} Do Q")
+    for p, ops in draws.items():
+        page = writer.pages[p]
+        before, after = DecodedStreamObject(), DecodedStreamObject()
+        before.set_data(b"q\n")
+        after.set_data(("\nQ\n" + "\n".join(ops) + "\n").encode("ascii"))
+        old = page["/Contents"]
+        old = list(old.get_object()) if isinstance(old.get_object(), ArrayObject) else [old]
+        page[NameObject("/Contents")] = ArrayObject([writer._add_object(before), *old, writer._add_object(after)])
+    out = io.BytesIO()
+    writer.write(out)
+    return out.getvalue()
+
+
+def _form_xobject(page: Any, writer: Any) -> Any | None:
+    """A PDF page as a form XObject of ``writer`` (pypdf): its content stream as it is
+    (compressed, not re-parsed), its resources and its box; None for content in pieces."""
+    from pypdf.generic import ArrayObject, FloatObject, NameObject, NumberObject, StreamObject  # noqa: PLC0415
+
+    raw = page["/Contents"].get_object()
+    if not isinstance(raw, StreamObject):
+        return None
+    form = raw.clone(writer)
+    box = page.mediabox
+    form.update({
+        NameObject("/Type"): NameObject("/XObject"),
+        NameObject("/Subtype"): NameObject("/Form"),
+        NameObject("/FormType"): NumberObject(1),
+        NameObject("/BBox"): ArrayObject([FloatObject(box.left), FloatObject(box.bottom),
+                                          FloatObject(box.right), FloatObject(box.top)]),
+        NameObject("/Resources"): page["/Resources"].get_object().clone(writer),
+    })
+    return form
 
 
 _INLINE_SVG = re.compile(r"<svg\b.*?</svg>", re.S)
@@ -1478,9 +1732,17 @@ def write_report(report: DesignReport, out: str | Path = DEFAULT_OUT,
     target = check_directory_target(out, force=force)
     pv = getattr(report, "provenance", None)  # None: a bare object with .html() (tests)
     content = {}
-    if "pdf" in fmts:  # the PDF's own table cannot hold the PDF's time: the HTML's and the CLI's do
-        text = _timed(pv, "rendering: HTML", lambda: _render_with_table(report, "in the PDF, set before the PDF was rendered: its time is in the HTML's table"))
-        content["pdf"] = _timed(pv, "rendering: PDF (WeasyPrint)", lambda: render_pdf(text))
+    helper = getattr(report, "pdf_helper", None)
+    try:
+        if "pdf" in fmts:  # the PDF's own table cannot hold the PDF's time: the HTML's and the CLI's do
+            text = _timed(pv, "rendering: HTML", lambda: _render_with_table(report, "in the PDF, set before the PDF was rendered: its time is in the HTML's table"))
+            figures = (lambda svgs: helper.figures(svgs, pv)) if helper is not None and helper.drawing else None
+            content["pdf"] = _timed(pv, "rendering: PDF (WeasyPrint)",
+                                    lambda: render_pdf(text) if figures is None else render_pdf(text, figures),
+                                    besides=(_WAIT_FIGURES,))
+    finally:
+        if helper is not None:
+            helper.close()
     text = _timed(pv, "rendering: HTML", lambda: _render_with_table(report))
     content["html"] = text.encode("utf-8")
 
@@ -1499,13 +1761,19 @@ def _render_with_table(report: DesignReport, note: str = "") -> str:
     return report.html()
 
 
-def _timed(pv: Provenance | None, stage: str, fn: Callable[[], Any]) -> Any:
-    """``fn()``, its wall time added to ``stage`` (less the figures it rendered, their own stage)."""
+#: The stage of waiting for the second process to draw the PDF's figures.
+_WAIT_FIGURES = "waiting for the second process (figures of the PDF)"
+
+
+def _timed(pv: Provenance | None, stage: str, fn: Callable[[], Any], besides: tuple[str, ...] = ()) -> Any:
+    """``fn()``, its wall time added to ``stage`` (less the figures it rendered and the stages
+    ``besides`` it recorded meanwhile, which are rows of their own)."""
     if pv is None:
         return fn()
-    svg0 = pv.timings.get("rendering: figures (SVG)", 0.0)
+    others = ("rendering: figures (SVG)", *besides)
+    before = [pv.timings.get(k, 0.0) for k in others]
     t0 = time.perf_counter()
     out = fn()
-    spent = time.perf_counter() - t0 - (pv.timings.get("rendering: figures (SVG)", 0.0) - svg0)
+    spent = time.perf_counter() - t0 - sum(pv.timings.get(k, 0.0) - b for k, b in zip(others, before))
     pv.timings[stage] = pv.timings.get(stage, 0.0) + spent
     return out

@@ -110,3 +110,51 @@ def test_every_inline_figure_of_a_page_becomes_an_image() -> None:
     out = _svg_as_images(page)
     assert "<svg" not in out and out.count('<img alt="" src="data:image/svg+xml;base64,') == 2
     assert out.startswith("<p>a</p><figure><img") and "</figure><p>b</p>" in out
+
+
+def _pages_png(pdf: bytes, folder: Any, name: str) -> list[Any]:
+    import subprocess
+
+    from PIL import Image
+
+    path = folder / f"{name}.pdf"
+    path.write_bytes(pdf)
+    subprocess.run(["pdftoppm", "-r", "100", "-png", str(path), str(folder / name)], check=True)
+    return [np.asarray(Image.open(p).convert("RGB"), dtype=int) for p in sorted(folder.glob(f"{name}-*.png"))]
+
+
+def test_figures_drawn_elsewhere_and_placed_give_the_same_pages(tmp_path: Any) -> None:
+    """The PDF whose figures were drawn as pages of their own (the second process's part) and
+    placed, against the PDF drawn in one piece: the same pages, rasterised at 100 dpi by
+    poppler (independent of both), up to anti-aliasing: at most 0.1 % of a page's pixels
+    differ, none by more than 96 of 255 levels."""
+    import shutil
+
+    from delta_ctrl.report import figure_pages_pdf, render_pdf
+
+    if shutil.which("pdftoppm") is None:
+        pytest.skip("poppler's pdftoppm is not installed")
+    svg = _figure_svg()
+    page = ("<!DOCTYPE html><html><head><style>@page { size: A4; margin: 16mm }"
+            "figure img { max-width: 100%; height: auto } figure.half img { max-height: 60mm; width: auto }</style>"
+            f"</head><body><h1>Figures</h1><p>text</p><figure class='wide'>{svg}</figure>"
+            f"<p>more</p><figure class='half'>{svg}</figure><figure class='wide'>{svg}</figure></body></html>")
+    asked: list[list[str]] = []
+
+    def elsewhere(svgs: list[str]) -> Any:
+        asked.append(svgs)
+        pages = figure_pages_pdf(svgs)
+        return lambda: pages
+
+    placed = render_pdf(page, elsewhere)
+    whole = render_pdf(page)
+    assert len(asked) == 1 and len(asked[0]) == 3
+    assert b"/DeltaCtrlFigure2" in placed and b"/DeltaCtrlFigure" not in whole  # the figures were placed
+    a, b = _pages_png(whole, tmp_path, "whole"), _pages_png(placed, tmp_path, "placed")
+    assert len(a) == len(b) >= 2
+    for pa, pb in zip(a, b):
+        assert pa.shape == pb.shape
+        d = np.abs(pa - pb).max(axis=2)
+        assert (d > 0).mean() <= 1e-3 and d.max() <= 96
+    # a figure drawn elsewhere that fails: drawn here instead, the same PDF as in one piece
+    assert b"/DeltaCtrlFigure" not in render_pdf(page, lambda svgs: (lambda: None))

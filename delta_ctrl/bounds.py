@@ -1044,7 +1044,7 @@ class BoundsEngine:
         self.mismatch = mismatch if mismatch is not None else Mismatch.default()
         self._box = self.mismatch.parameter_box(model.params)
         self._nlps: dict[str, tuple[ca.Function, dict[str, Any]]] = {}
-        self._solvers: dict[str, ca.Function] = {}
+        self._solvers: dict[tuple[str, int], ca.Function] = {}
         self._memo: dict[tuple[Any, ...], Bound] = {}
         self._d_fun: ca.Function | None = None
         self._d_mapped: dict[int, ca.Function] = {}
@@ -1119,19 +1119,27 @@ class BoundsEngine:
         return getattr(self.model.functions, fn)(q, *args)
 
     def _terms_function(self, names: tuple[str, ...], args: Mapping[str, State]
-                        ) -> tuple[ca.Function, list[tuple[str, str]], dict[str, list[int]]]:
-        """One Function of the terms of bounds ``names`` (built and compiled once per engine).
+                        ) -> tuple[ca.Function, list[tuple[str, str]], dict[str, list[int]], str, int]:
+        """One Function of a sampling pass over bounds ``names`` (built and compiled once per engine).
 
-        Its inputs are q and the blocks of each bound's terms (``(name, block)``, in order),
-        its outputs each distinct term (a term of q alone, M or G, once for all bounds);
-        common subexpressions are computed once (the kinematics of q serve M, C, G and d).
-        Each output is the same computation as the term's own Function, so the values are too.
+        Its inputs are the workspace point p and the blocks of each bound's terms (``(name,
+        block)``, in order). Its outputs are first those of the workspace's validation of p
+        (:meth:`DeltaModel.checked_outputs` of ``ik`` for plate positions, with the joint
+        angles first, or of ``conditioning`` for joint angles), then each distinct term of
+        the joint angles (a term of q alone, M or G, once for all bounds). Common
+        subexpressions are computed once (the kinematics of q serve the validation, M, C, G
+        and d). Each output is the same computation as that of its own Function (the
+        validation's, the term's), so the values are too.
         """
         cached = self._terms_fns.get(names)
         if cached is not None:
             return cached
-        q = ca.SX.sym("q", 3)
-        syms, keys, outs = [q], [], []
+        checker = "ik" if self.workspace.space == "cartesian" else "conditioning"
+        p = ca.SX.sym("p", 3)
+        outs = self.model.checked_outputs(checker, [p])
+        n_check = len(outs)
+        q = outs[0] if checker == "ik" else p
+        syms, keys = [p], []
         layout: dict[str, list[int]] = {}
         of_q: dict[str, int] = {}
         for k in names:
@@ -1144,11 +1152,11 @@ class BoundsEngine:
                 syms += block_syms
                 keys += [(k, b) for b in blocks]
                 outs.append(self._term_expr(fn, q, *block_syms))
-                layout[k].append(len(outs) - 1)
+                layout[k].append(len(outs) - 1 - n_check)
                 if not blocks:
-                    of_q[fn] = len(outs) - 1
+                    of_q[fn] = len(outs) - 1 - n_check
         fn = ca.Function("bound_terms_" + "_".join(names), syms, ca.cse(outs))
-        entry = (_compile(fn, self.model.jit), keys, layout)
+        entry = (_compile(fn, self.model.jit), keys, layout, checker, n_check)
         self._terms_fns[names] = entry
         return entry
 
@@ -1161,15 +1169,24 @@ class BoundsEngine:
             fn = self._terms_mapped[(names, n)] = base.map(n, "thread", threads) if threads > 1 else base.map(n)
         return fn
 
-    def _sample_terms(self, names: tuple[str, ...], states: Mapping[str, State], Q: NDArray[np.float64],
-                      shared: dict[Any, Any]) -> None:
-        """Evaluate the terms of all bounds ``names`` at a batch in one call; put each bound's in ``shared``."""
+    def _sample_terms(self, names: tuple[str, ...], states: Mapping[str, State], P: NDArray[np.float64],
+                      shared: dict[Any, Any]) -> NDArray[np.float64]:
+        """Validate the points ``P`` and evaluate the terms of all bounds ``names`` there, in one call.
+
+        Each bound's terms go into ``shared``; the joint angles of ``P`` are returned (as
+        :meth:`Workspace.joint_angles`, which raises the same errors on the same points).
+        """
         args = {k: sampled_bound(k).term_args(states[k]) for k in names}
-        fn, keys, layout = self._terms_function(names, args)
-        res = evaluate_blocks(lambda m: self._terms_map(names, m), [Q] + [args[k][b] for k, b in keys], _BLOCK)
-        outs = [_unstack(r, len(Q)) for r in res]
+        fn, keys, layout, checker, n_check = self._terms_function(names, args)
+        points = self.model.batch_inputs(checker, [P])
+        res = evaluate_blocks(lambda m: self._terms_map(names, m), points + [args[k][b] for k, b in keys], _BLOCK)
+        Q = self.model.batch_result(checker, points, res[:n_check])
+        if checker != "ik":
+            Q = points[0].copy()
+        outs = [_unstack(r, len(P)) for r in res[n_check:]]
         for k in names:
             shared[("terms", k)] = [outs[i] for i in layout[k]]
+        return Q
 
     # ------------------------------------------------------------ states
     def evaluate(self, name: str, state: dict[str, NDArray[np.float64]],
@@ -1257,11 +1274,12 @@ class BoundsEngine:
         fused = tuple(k for k, b in bounds.items() if b.terms)
         for U in sobol_chunks(dim, n, _CHUNK, seed=seed):
             P = self.workspace.from_unit(U[:, :3])
-            Q = self.workspace.joint_angles(self.model, P)
             shared: dict[Any, Any] = {}
             states = {k: bound.decode(self, U, V_m if V_m is not None else 1.0, points=P) for k, bound in bounds.items()}
-            if fused:
-                self._sample_terms(fused, states, Q, shared)
+            if fused:  # the points validated and the bounds' terms evaluated in one call
+                Q = self._sample_terms(fused, states, P, shared)
+            else:
+                Q = self.workspace.joint_angles(self.model, P)
             for k, bound in bounds.items():
                 st = states[k]
                 vals = sign[k] * bound.evaluate(self, st, Q, shared)
@@ -1303,23 +1321,36 @@ class BoundsEngine:
             return cached
         bound = sampled_bound(name)
         family = bound.nlp_family or name
-        solver = self._solvers.get(family)
+        solver = self._solvers.get((family, 0))
         nlp = RefinementNLP(self)
         obj = bound.objective(self, nlp)
         if solver is None:
-            z = ca.vertcat(*nlp.blocks.values())
-            sense = -1.0 if bound.sense == "max" else 1.0
-            scale = ca.SX.sym("scale")  # the objective at the start: IPOPT works on O(1) numbers
-            prob = {"x": z, "f": ca.cse(sense * obj / scale), "p": ca.vertcat(nlp.V, scale),
-                    "g": ca.vertcat(*nlp.g) if nlp.g else ca.SX(0, 1)}
-            solver = ca.nlpsol(f"refine_{family}", "ipopt", prob, _IPOPT)
-            if self.compiled_refinement:
-                solver = _compiled_solver(solver, f"refine_{family}")
-            self._solvers[family] = solver
+            solver = self._solvers[(family, 0)] = self._solver(bound, family, nlp, obj)
         sizes = {k: int(v.numel()) for k, v in nlp.blocks.items()}
         meta = {"sizes": sizes, "lbx": nlp.lbx, "ubx": nlp.ubx, "lbg": nlp.lbg, "ubg": nlp.ubg, "family": family}
         self._nlps[name] = (solver, meta)
         return solver, meta
+
+    def _solver(self, bound: SampledBound, family: str, nlp: RefinementNLP, obj: ca.SX) -> ca.Function:
+        """An IPOPT solver of the refinement NLP ``nlp`` with objective ``obj`` (see :meth:`_nlp`)."""
+        z = ca.vertcat(*nlp.blocks.values())
+        sense = -1.0 if bound.sense == "max" else 1.0
+        scale = ca.SX.sym("scale")  # the objective at the start: IPOPT works on O(1) numbers
+        prob = {"x": z, "f": ca.cse(sense * obj / scale), "p": ca.vertcat(nlp.V, scale),
+                "g": ca.vertcat(*nlp.g) if nlp.g else ca.SX(0, 1)}
+        solver = ca.nlpsol(f"refine_{family}", "ipopt", prob, _IPOPT)
+        return _compiled_solver(solver, f"refine_{family}") if self.compiled_refinement else solver
+
+    def _replica(self, name: str, i: int) -> ca.Function:
+        """Another solver of bound ``name``'s NLP, the same as :meth:`_nlp`'s (built once per engine), for
+        lane ``i`` >= 1: a solver never runs on two threads at once."""
+        bound = sampled_bound(name)
+        family = bound.nlp_family or name
+        solver = self._solvers.get((family, i))
+        if solver is None:
+            nlp = RefinementNLP(self)
+            solver = self._solvers[(family, i)] = self._solver(bound, family, nlp, bound.objective(self, nlp))
+        return solver
 
     def refine(self, name: str, starts: Sequence[dict[str, NDArray[np.float64]]], *,
                V_m: float | None = None) -> list[tuple[float, dict[str, NDArray[np.float64]]]]:
@@ -1346,7 +1377,9 @@ class BoundsEngine:
         """:meth:`refine` of several bounds, their IPOPT solves on :attr:`refine_threads` threads.
 
         Each solver runs on one thread (its lane; the bounds of an NLP family share their
-        solver and lane), the bounds spread over the lanes by their work (starts times the size of the NLP's Hessian); building the NLPs,
+        solver and lane; the bound with the most starts, l_d, spreads its starts over the
+        lanes, on a copy of its solver each); the other bounds spread over the lanes by
+        their work (starts times the size of the NLP's Hessian); building the NLPs,
         preparing the starts and evaluating the optima stay on the calling thread, so that
         only finished numeric CasADi Functions run concurrently. The bounds with the most
         starts are built first, so that the longest lane starts early. Each solve is the
@@ -1366,7 +1399,12 @@ class BoundsEngine:
         """
         V = float(V_m) if V_m is not None else 1.0
         order = sorted((k for k in starts if starts[k]), key=lambda k: -len(starts[k]))
-        lanes = max(1, min(self.refine_threads, len(order)))
+        # the bound with more starts than any other (l_d) spreads them over the lanes, each lane
+        # solving on its own copy of the solver (:meth:`_replica`): otherwise its lane is the
+        # critical path (the envelope's l_d from two starts; certify's six l_d starts)
+        split = bool(order) and len(starts[order[0]]) >= 2 and all(
+            len(starts[order[0]]) > len(starts[k]) for k in order[1:])
+        lanes = max(1, min(self.refine_threads, max(len(order), len(starts[order[0]]) if split else 0)))
         pools = [ThreadPoolExecutor(1, thread_name_prefix=f"refine{i}") for i in range(lanes)] if lanes > 1 else []
         load = [0.0] * lanes
         pending: dict[str, list[Any]] = {k: [] for k in starts}
@@ -1374,12 +1412,18 @@ class BoundsEngine:
             lane_of: dict[str, int] = {}  # one lane per solver: the bounds of a family share theirs
             for k in order:
                 solver, meta = self._nlp(k)
-                lane = lane_of.setdefault(meta["family"], int(np.argmin(load)))
-                load[lane] += len(starts[k]) * _solve_work(solver)
-                for start in starts[k]:
+                spread = split and k == order[0] and lanes > 1
+                lane = 0 if spread else lane_of.setdefault(meta["family"], int(np.argmin(load)))
+                for j, start in enumerate(starts[k]):
+                    if spread:
+                        lane = j % lanes
+                    lane_solver = self._replica(k, lane) if spread and lane > 0 else solver
+                    load[lane] += _solve_work(lane_solver)
                     args = self._solver_args(k, start, V, meta)
-                    call = functools.partial(run_solver, functools.partial(solver, **args), solver.stats)
+                    call = functools.partial(run_solver, functools.partial(lane_solver, **args), lane_solver.stats)
                     pending[k].append(pools[lane].submit(call) if pools else _Done(call()))
+                if spread:
+                    lane_of[meta["family"]] = 0
             return {k: [r for sol in pending[k] if (r := self._optimum(k, sol.result(), V)) is not None]
                     for k in starts}
         finally:

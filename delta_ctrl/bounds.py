@@ -126,7 +126,10 @@ _DESCRIPTIONS = {
     "l_d": "max ||d|| of eq. (3) (A2)",
 }
 
-_CHUNK = 50_000
+#: Sobol points per sampling chunk: its (chunk, 21) arrays stay below numpy's 4 MiB threshold for
+#: transparent huge pages, whose first touch costs 15 times that of small pages on the target
+#: machine (a fresh process touches every page once); a multiple of :data:`_BLOCK`.
+_CHUNK = 20_000
 #: Points per mapped call within a chunk (creating a map costs time in proportion to its size).
 _BLOCK = 10_000
 _POOL = 64

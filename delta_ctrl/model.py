@@ -75,7 +75,7 @@ _ARG_KIND: dict[tuple[str, int], str] = {
     ("forward_dynamics", 1): "qd", ("forward_dynamics", 2): "tau",
 }
 #: Larger batches are evaluated in blocks of this many points through one map (see
-#: DeltaModel._evaluate_blocks); a divisor of the bounds' sampling chunks (50000).
+#: DeltaModel._evaluate_blocks); a divisor of the bounds' sampling chunks (20000).
 _BLOCK = 10_000
 
 #: Default lower limit of the normalised kinematic conditioning measures.

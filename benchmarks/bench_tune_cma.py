@@ -16,8 +16,9 @@ import numpy as np
 
 try:
     import cma
-except ImportError:  # not a dependency of delta_ctrl
-    sys.exit("bench_tune_cma.py needs the cma package: pip install cma")
+except ImportError:  # not a dependency of delta_ctrl: skipped, so that `make bench` runs through
+    print("bench_tune_cma.py: skipped, it needs the cma package (pip install cma)")
+    sys.exit(0)
 from delta_ctrl.tuning import case_problem, tune
 from delta_ctrl.controllers import ControllerSpec
 from delta_ctrl.plant import load_plant

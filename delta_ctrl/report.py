@@ -1357,12 +1357,21 @@ def _quiet_weasyprint() -> Any:
 
 
 def _svg_size(svg: str) -> tuple[str, str, str | None] | None:
-    """The ``width``, ``height`` (with units) and ``viewBox`` of an ``<svg>`` element, or None."""
+    """The ``width``, ``height`` (with units) and ``viewBox`` of an ``<svg>`` element, or None
+    when it lacks a width or height in units :func:`_css_px` reads."""
     head = svg[: svg.index(">")]
     got = [re.search(rf'\s{name}="([^"]*)"', head) for name in ("width", "height", "viewBox")]
-    if got[0] is None or got[1] is None:
+    if got[0] is None or got[1] is None or _css_px(got[0].group(1)) is None or _css_px(got[1].group(1)) is None:
         return None
     return got[0].group(1), got[1].group(1), got[2].group(1) if got[2] is not None else None
+
+
+def _svg_image(svg: str, attributes: str = "") -> str:
+    """An ``<img>`` of an SVG document (a base64 data URI), with the extra ``attributes`` (e.g. `` id="x"``)."""
+    import base64  # noqa: PLC0415
+
+    return (f'<img alt=""{attributes} src="data:image/svg+xml;base64,'
+            + base64.b64encode(svg.encode("utf-8")).decode("ascii") + '">')
 
 
 def _css_px(length: str) -> float | None:
@@ -1376,12 +1385,10 @@ def _css_px(length: str) -> float | None:
 def _render_around_figures(HTML: Any, html_text: str, svgs: list[str],
                            figures: Callable[[list[str]], Callable[[], bytes | None]]) -> bytes | None:
     """The PDF with its figures drawn elsewhere and placed here (see :func:`render_pdf`); None on failure."""
-    import base64  # noqa: PLC0415
-
     from weasyprint.layout.replaced import replacedbox_layout  # noqa: PLC0415
 
     sizes = [_svg_size(svg) for svg in svgs]
-    if any(size is None or _css_px(size[0]) is None or _css_px(size[1]) is None for size in sizes):
+    if any(size is None for size in sizes):
         return None
     wait = figures(svgs)  # drawn elsewhere while this process lays out and draws the rest
     count = iter(range(len(svgs)))
@@ -1390,9 +1397,8 @@ def _render_around_figures(HTML: Any, html_text: str, svgs: list[str],
         k = next(count)
         width, height, box = sizes[k]  # type: ignore[misc]
         view = f' viewBox="{box}"' if box else ""
-        svg = f'<svg xmlns="{_SVG_NS}" width="{width}" height="{height}"{view}></svg>'
-        return (f'<img alt="" id="pdf-figure-{k}" src="data:image/svg+xml;base64,'
-                + base64.b64encode(svg.encode("utf-8")).decode("ascii") + '">')
+        return _svg_image(f'<svg xmlns="{_SVG_NS}" width="{width}" height="{height}"{view}></svg>',
+                          f' id="pdf-figure-{k}"')
 
     document = HTML(string=_INLINE_SVG.sub(empty, html_text)).render()
     places: dict[int, tuple[int, float, float, float, float]] = {}  # figure: page, x, y, width, height [px]
@@ -1431,20 +1437,17 @@ def figure_pages_pdf(svgs: list[str]) -> bytes | None:
     ConfigError
         If WeasyPrint cannot be loaded.
     """
-    import base64  # noqa: PLC0415
-
     sizes = [_svg_size(svg) for svg in svgs]
-    px = [(_css_px(s[0]), _css_px(s[1])) if s is not None else (None, None) for s in sizes]
-    if any(w is None or h is None for w, h in px):
+    if any(size is None for size in sizes):
         return None
+    px = [(_css_px(s[0]), _css_px(s[1])) for s in sizes]  # type: ignore[index]
     parse = _declarations_parser()
     css = ["html, body { margin: 0; padding: 0; } img { display: block; }"]
     body = []
     for k, (svg, (w, h)) in enumerate(zip(svgs, px)):
         css.append(f"@page f{k} {{ size: {w!r}px {h!r}px; margin: 0; }} div.f{k} {{ page: f{k}; }}")
-        data = base64.b64encode(_svg_for_weasyprint(svg, parse).encode("utf-8")).decode("ascii")
-        body.append(f'<div class="f{k}"><img alt="" style="width: {w!r}px; height: {h!r}px" '
-                    f'src="data:image/svg+xml;base64,{data}"></div>')
+        img = _svg_image(_svg_for_weasyprint(svg, parse), f' style="width: {w!r}px; height: {h!r}px"')
+        body.append(f'<div class="f{k}">{img}</div>')
     with _quiet_weasyprint() as HTML:
         document = HTML(string=f"<!DOCTYPE html><html><head><style>{' '.join(css)}</style></head>"
                                f"<body>{''.join(body)}</body></html>").render()
@@ -1541,15 +1544,8 @@ def _svg_as_images(html_text: str) -> str:
     of the PDF's time. The figure CSS applies to ``figure img`` as to ``figure svg``. Each
     image is the figure in the form WeasyPrint reads fastest (:func:`_svg_for_weasyprint`).
     """
-    import base64  # noqa: PLC0415
-
     parse = _declarations_parser()
-
-    def image(m: re.Match[str]) -> str:
-        svg = _svg_for_weasyprint(m.group(0), parse)
-        return '<img alt="" src="data:image/svg+xml;base64,' + base64.b64encode(svg.encode("utf-8")).decode("ascii") + '">'
-
-    return _INLINE_SVG.sub(image, html_text)
+    return _INLINE_SVG.sub(lambda m: _svg_image(_svg_for_weasyprint(m.group(0), parse)), html_text)
 
 
 _SVG_NS = "http://www.w3.org/2000/svg"

@@ -77,7 +77,7 @@ from .errors import ConfigError, WorkspaceError
 from .mismatch import Mismatch
 from .model import DeltaModel, _unstack
 from .params import lumped_masses
-from .numeric import build_library, compile_functions, evaluate_blocks, evaluate_dense, map_threads, run_solver
+from .numeric import build_library, compile_functions, evaluate_blocks, evaluate_dense, map_points, map_threads, run_solver
 from .tables import Cell, Column, Table, count_text
 from .workspace import SpeedBound, Workspace, sobol_chunks
 
@@ -1086,11 +1086,10 @@ class BoundsEngine:
         return evaluate_blocks(self._d_map, [Q, QD, TH, A, Cc, W], _BLOCK)[0].T
 
     def _d_map(self, n: int) -> ca.Function:
-        """The disturbance function mapped over n points (cached; threads from 4096 points)."""
+        """The disturbance function mapped over n points (cached; :func:`~delta_ctrl.numeric.map_points`)."""
         fn = self._d_mapped.get(n)
         if fn is None:
-            threads = map_threads() if n >= 4096 else 1
-            fn = self._d_mapped[n] = self._d_fun.map(n, "thread", threads) if threads > 1 else self._d_fun.map(n)
+            fn = self._d_mapped[n] = map_points(self._d_fun, n)
         return fn
 
     # ------------------------------------------------------------ the model quantities of the bounds
@@ -1164,12 +1163,10 @@ class BoundsEngine:
         return entry
 
     def _terms_map(self, names: tuple[str, ...], n: int) -> ca.Function:
-        """:meth:`_terms_function` mapped over n points (cached; threads from 4096 points)."""
+        """:meth:`_terms_function` mapped over n points (cached; :func:`~delta_ctrl.numeric.map_points`)."""
         fn = self._terms_mapped.get((names, n))
         if fn is None:
-            base = self._terms_fns[names][0]
-            threads = map_threads() if n >= 4096 else 1
-            fn = self._terms_mapped[(names, n)] = base.map(n, "thread", threads) if threads > 1 else base.map(n)
+            fn = self._terms_mapped[(names, n)] = map_points(self._terms_fns[names][0], n)
         return fn
 
     def _sample_terms(self, names: tuple[str, ...], states: Mapping[str, State], P: NDArray[np.float64],

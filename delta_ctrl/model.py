@@ -50,7 +50,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .config import as_array
 from .errors import ConfigError, WorkspaceError
-from .numeric import compile_functions, evaluate_blocks, evaluate_dense, jit_enabled, map_threads
+from .numeric import compile_functions, evaluate_blocks, evaluate_dense, jit_enabled, map_points
 from .params import INERTIAL_PARAMETERS, DeltaParams
 
 __all__ = ["DeltaModel", "ModelFunctions", "ARM_AZIMUTHS", "HOME_POSITION"]
@@ -61,8 +61,6 @@ ARM_AZIMUTHS: tuple[float, float, float] = (0.0, 2.0 * math.pi / 3.0, 4.0 * math
 #: The home position of the plate [m] (the ``model`` command).
 HOME_POSITION: tuple[float, float, float] = (0.0, 0.0, -0.40)
 
-#: Batches smaller than this are evaluated on one thread (starting threads costs more).
-_THREAD_MIN_POINTS = 4096
 
 #: Largest magnitude accepted for the numpy wrappers' arguments (far beyond any robot: a joint
 #: speed of 1e6 rad/s, an acceleration or torque of 1e9); within them the results stay finite.
@@ -715,9 +713,7 @@ class DeltaModel:
         key = (name + ("#checked" if checked else ""), int(n))
         fn = self._mapped.get(key)
         if fn is None:
-            parallel = "thread" if n >= _THREAD_MIN_POINTS else "serial"
-            fn = self._compiled(key[0]).map(int(n), parallel, map_threads())
-            self._mapped[key] = fn
+            fn = self._mapped[key] = map_points(self._compiled(key[0]), n)
         return fn
 
     def batch(self, name: str, *args: ArrayLike, check: bool = True) -> NDArray[np.float64]:

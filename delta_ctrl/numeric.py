@@ -26,7 +26,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["MAP_THREADS", "map_threads", "thread_limit", "BoundedCache", "evaluate_dense", "evaluate_blocks", "compile_functions", "compile_c",
+__all__ = ["MAP_THREADS", "map_threads", "map_points", "thread_limit", "BoundedCache", "evaluate_dense", "evaluate_blocks", "compile_functions", "compile_c",
            "build_library", "cache_dir", "compiler", "jit_enabled", "run_solver"]
 
 
@@ -50,6 +50,30 @@ def map_threads() -> int:
         At least 1.
     """
     return max(1, min([MAP_THREADS, *_THREAD_LIMITS]))
+
+
+#: Mapped evaluations of fewer points run serially: threads cost more than they gain there.
+THREAD_MIN_POINTS = 4096
+
+
+def map_points(fn: ca.Function, n: int) -> ca.Function:
+    """``fn`` mapped over ``n`` points: on :func:`map_threads` threads from
+    :data:`THREAD_MIN_POINTS` points, serially below (the values are the same either way).
+
+    Parameters
+    ----------
+    fn : casadi.Function
+        The function of one point.
+    n : int
+        The number of points (columns of each input and output).
+
+    Returns
+    -------
+    casadi.Function
+        The mapped function.
+    """
+    threads = map_threads() if n >= THREAD_MIN_POINTS else 1
+    return fn.map(int(n), "thread", threads) if threads > 1 else fn.map(int(n))
 
 
 @contextlib.contextmanager

@@ -77,7 +77,7 @@ from .errors import ConfigError, WorkspaceError
 from .mismatch import Mismatch
 from .model import DeltaModel, _unstack
 from .params import lumped_masses
-from .numeric import build_library, compile_functions, evaluate_blocks, evaluate_dense, map_points, map_threads, run_solver
+from .numeric import compile_functions, keyed_library, evaluate_blocks, evaluate_dense, map_points, map_threads, run_solver
 from .tables import Cell, Column, Table, count_text
 from .workspace import SpeedBound, Workspace, sobol_chunks
 
@@ -1023,13 +1023,16 @@ class BoundsEngine:
         Default :meth:`Mismatch.default`.
     compiled_refinement : bool, optional
         Run IPOPT on C code generated for each refinement NLP (objective, constraints and
-        their exact derivatives; :func:`delta_ctrl.numeric.build_library`, compiled once per
-        machine and configuration and cached on disk) instead of CasADi's interpreter. The
-        same NLPs from the same starts: the bounds agree to IPOPT's tolerance (the tests
-        hold them equal within 1e-9 relative). Off by default: the generated C is large
-        (0.2 to 2.8 MB per NLP; 1 to 15 s of gcc -O0 each on first use) for a gain of
-        1.2 to 2.3 times per solve, so it pays only when a configuration is refined often
-        (the envelope, a report). Without a C compiler the interpreter is used.
+        their exact derivatives, compiled with gcc -O0 and cached on disk under the SHA-256
+        of the NLP's oracle: :func:`_compiled_solver`) instead of CasADi's interpreter.
+        Default: when the model's functions are compiled (``model.jit``: a C compiler is
+        present and ``DELTA_CTRL_JIT`` is not off). The same NLPs from the same starts, the
+        same IEEE operations in the same order: the bounds are the interpreter's to the
+        last bit (the tests hold them equal within 1e-9 relative). A solve takes 0.4 to 0.6
+        times the interpreter's, and a certify that finds the libraries in the cache builds
+        no symbolic derivatives; the first use of a configuration (robot, workspace,
+        mismatch) compiles its five NLPs once per machine: 0.2 to 2.6 MB of C, about 6 s
+        of gcc in all for the default one.
     refine_threads : int, optional
         Threads of the refinement (:meth:`refine_many`: each bound's solves on one of
         them); default :func:`~delta_ctrl.numeric.map_threads` (the machine's two cores,
@@ -1038,16 +1041,17 @@ class BoundsEngine:
     """
 
     def __init__(self, model: DeltaModel, workspace: Workspace | None = None,
-                 mismatch: Mismatch | None = None, *, compiled_refinement: bool = False,
+                 mismatch: Mismatch | None = None, *, compiled_refinement: bool | None = None,
                  refine_threads: int | None = None) -> None:
         self.model = model
         self.refine_threads = map_threads() if refine_threads is None else max(1, int(refine_threads))
-        self.compiled_refinement = bool(compiled_refinement)
+        self.compiled_refinement = bool(model.jit if compiled_refinement is None else compiled_refinement)
         self.workspace = workspace if workspace is not None else Workspace.default()
         self.mismatch = mismatch if mismatch is not None else Mismatch.default()
         self._box = self.mismatch.parameter_box(model.params)
         self._nlps: dict[str, tuple[ca.Function, dict[str, Any]]] = {}
         self._solvers: dict[tuple[str, int], ca.Function] = {}
+        self._oracles: dict[str, ca.Function] = {}
         self._memo: dict[tuple[Any, ...], Bound] = {}
         self._d_fun: ca.Function | None = None
         self._d_mapped: dict[int, ca.Function] = {}
@@ -1309,7 +1313,7 @@ class BoundsEngine:
 
     # ------------------------------------------------------------ refinement
     def _nlp(self, name: str) -> tuple[ca.Function, dict[str, Any]]:
-        """The refinement solver of bound ``name`` and its boxes (built once per engine and NLP family).
+        """The refinement solver of bound ``name`` (lane 0) and its boxes (built once per engine and NLP family).
 
         The objective is ``sense * objective / scale`` (+1 minimise, -1 maximise; the scale,
         the objective at the start, is the NLP's parameter after ``V``: IPOPT works on O(1)
@@ -1320,37 +1324,43 @@ class BoundsEngine:
         if cached is not None:
             return cached
         bound = sampled_bound(name)
-        family = bound.nlp_family or name
-        solver = self._solvers.get((family, 0))
         nlp = RefinementNLP(self)
         obj = bound.objective(self, nlp)
-        if solver is None:
-            solver = self._solvers[(family, 0)] = self._solver(bound, family, nlp, obj)
+        solver = self._family_solver(bound, 0, (nlp, obj))
         sizes = {k: int(v.numel()) for k, v in nlp.blocks.items()}
-        meta = {"sizes": sizes, "lbx": nlp.lbx, "ubx": nlp.ubx, "lbg": nlp.lbg, "ubg": nlp.ubg, "family": family}
+        meta = {"sizes": sizes, "lbx": nlp.lbx, "ubx": nlp.ubx, "lbg": nlp.lbg, "ubg": nlp.ubg,
+                "family": bound.nlp_family or name}
         self._nlps[name] = (solver, meta)
         return solver, meta
 
-    def _solver(self, bound: SampledBound, family: str, nlp: RefinementNLP, obj: ca.SX) -> ca.Function:
-        """An IPOPT solver of the refinement NLP ``nlp`` with objective ``obj`` (see :meth:`_nlp`)."""
-        z = ca.vertcat(*nlp.blocks.values())
-        sense = -1.0 if bound.sense == "max" else 1.0
-        scale = ca.SX.sym("scale")  # the objective at the start: IPOPT works on O(1) numbers
-        prob = {"x": z, "f": ca.cse(sense * obj / scale), "p": ca.vertcat(nlp.V, scale),
-                "g": ca.vertcat(*nlp.g) if nlp.g else ca.SX(0, 1)}
-        solver = ca.nlpsol(f"refine_{family}", "ipopt", prob, _IPOPT)
-        return _compiled_solver(solver, f"refine_{family}") if self.compiled_refinement else solver
+    def _family_solver(self, bound: SampledBound, lane: int, built: tuple[RefinementNLP, ca.SX] | None = None
+                       ) -> ca.Function:
+        """The IPOPT solver of ``bound``'s NLP family for refinement lane ``lane`` (one per engine, family and
+        lane: a solver never runs on two threads at once).
 
-    def _replica(self, name: str, i: int) -> ca.Function:
-        """Another solver of bound ``name``'s NLP, the same as :meth:`_nlp`'s (built once per engine), for
-        lane ``i`` >= 1: a solver never runs on two threads at once."""
-        bound = sampled_bound(name)
-        family = bound.nlp_family or name
-        solver = self._solvers.get((family, i))
+        The NLP's oracle (objective and constraints, :meth:`_oracle`) is built once per
+        family; each lane's solver is loaded from the oracle's compiled library
+        (:attr:`compiled_refinement`, :func:`_compiled_solver`) or built on it in CasADi's
+        interpreter. ``built``: the family's :class:`RefinementNLP` and objective, when the
+        caller has them.
+        """
+        family = bound.nlp_family or bound.name
+        solver = self._solvers.get((family, lane))
         if solver is None:
-            nlp = RefinementNLP(self)
-            solver = self._solvers[(family, i)] = self._solver(bound, family, nlp, bound.objective(self, nlp))
+            oracle = self._oracles.get(family)
+            if oracle is None:
+                nlp, obj = built if built is not None else self._build_objective(bound)
+                oracle = self._oracles[family] = _oracle(bound, nlp, obj)
+            name = f"refine_{family}"
+            solver = _compiled_solver(oracle, name) if self.compiled_refinement else None
+            if solver is None:
+                solver = ca.nlpsol(name, "ipopt", oracle, _IPOPT)
+            self._solvers[(family, lane)] = solver
         return solver
+
+    def _build_objective(self, bound: SampledBound) -> tuple[RefinementNLP, ca.SX]:
+        nlp = RefinementNLP(self)
+        return nlp, bound.objective(self, nlp)
 
     def refine(self, name: str, starts: Sequence[dict[str, NDArray[np.float64]]], *,
                V_m: float | None = None) -> list[tuple[float, dict[str, NDArray[np.float64]]]]:
@@ -1400,7 +1410,7 @@ class BoundsEngine:
         V = float(V_m) if V_m is not None else 1.0
         order = sorted((k for k in starts if starts[k]), key=lambda k: -len(starts[k]))
         # the bound with more starts than any other (l_d) spreads them over the lanes, each lane
-        # solving on its own copy of the solver (:meth:`_replica`): otherwise its lane is the
+        # solving on its own copy of the solver (:meth:`_family_solver`): otherwise its lane is the
         # critical path (the envelope's l_d from two starts; certify's six l_d starts)
         split = bool(order) and len(starts[order[0]]) >= 2 and all(
             len(starts[order[0]]) > len(starts[k]) for k in order[1:])
@@ -1417,8 +1427,8 @@ class BoundsEngine:
                 for j, start in enumerate(starts[k]):
                     if spread:
                         lane = j % lanes
-                    lane_solver = self._replica(k, lane) if spread and lane > 0 else solver
-                    load[lane] += _solve_work(lane_solver)
+                    lane_solver = self._family_solver(sampled_bound(k), lane) if spread and lane > 0 else solver
+                    load[lane] += self._oracles[meta["family"]].n_instructions()
                     args = self._solver_args(k, start, V, meta)
                     call = functools.partial(run_solver, functools.partial(lane_solver, **args), lane_solver.stats)
                     pending[k].append(pools[lane].submit(call) if pools else _Done(call()))
@@ -1618,27 +1628,47 @@ class _Done:
         return self._value
 
 
-def _solve_work(solver: ca.Function) -> float:
-    """Relative work of one solve: the instructions of the NLP's Hessian (1 when unknown, e.g. compiled)."""
-    try:
-        return float(max(1, solver.get_function("nlp_hess_l").n_instructions()))
-    except (RuntimeError, AttributeError):  # an external (compiled) Hessian, or a wrapped solver
-        return 1.0
+def _oracle(bound: SampledBound, nlp: RefinementNLP, obj: ca.SX) -> ca.Function:
+    """The oracle of a refinement NLP: ``(x, p) -> (f, g)`` (see :meth:`BoundsEngine._nlp`), as ``nlpsol`` takes it."""
+    z = ca.vertcat(*nlp.blocks.values())
+    sense = -1.0 if bound.sense == "max" else 1.0
+    scale = ca.SX.sym("scale")  # the objective at the start: IPOPT works on O(1) numbers
+    g = ca.vertcat(*nlp.g) if nlp.g else ca.SX(0, 1)
+    return ca.Function("nlp", [z, ca.vertcat(nlp.V, scale)], [ca.cse(sense * obj / scale), g],
+                       ["x", "p"], ["f", "g"])
 
 
-def _compiled_solver(solver: ca.Function, name: str) -> ca.Function:
-    """The same IPOPT solver on C code generated for its NLP (oracle and derivatives), or ``solver``.
+#: What, besides the oracle and the options, makes the C of a compiled refinement NLP (part of its cache key).
+_NLP_CODE = "nlpsol ipopt; C of the oracle and of every get_function(); CodeGenerator with_header=False"
 
-    The library is cached on disk by the SHA-256 of its source (:func:`build_library`);
-    it is compiled without optimisation (``-O0``): the functions are long straight-line
-    code, which gcc optimises slowly for a small gain.
+
+def _compiled_solver(oracle: ca.Function, name: str) -> ca.Function | None:
+    """An IPOPT solver of ``oracle`` on C code generated for it (objective, constraints and their exact
+    derivatives), or None when it cannot be compiled or loaded.
+
+    The library is cached on disk (:func:`~delta_ctrl.numeric.keyed_library`) under the
+    SHA-256 of the oracle's serialisation, the IPOPT options and :data:`_NLP_CODE` (with
+    CasADi's version, the compiler, the flags and the CPU): ``nlpsol`` derives the
+    derivatives from exactly those, so a library found under that key is the one the
+    oracle gives, and a certify that finds it builds no symbolic derivatives. On a miss
+    the source is generated from the deserialised key (the solver built in CasADi's
+    interpreter, then its functions generated as C) and compiled without optimisation
+    (``-O0``): the functions are long straight-line code, which gcc optimises slowly for
+    a small gain.
     """
-    gen = ca.CodeGenerator(f"{name}_nlp.c", {"with_header": False})
-    gen.add(solver.oracle())
-    for fn in solver.get_function():
-        gen.add(solver.get_function(fn))
-    lib = build_library(gen.dump(), f"delta_ctrl_{name}", ("-O0",))
-    return solver if lib is None else ca.nlpsol(name, "ipopt", str(lib), _IPOPT)
+    text = oracle.serialize()
+
+    def source() -> str:
+        solver = ca.nlpsol(name, "ipopt", ca.Function.deserialize(text), _IPOPT)
+        gen = ca.CodeGenerator(f"{name}_nlp.c", {"with_header": False})
+        gen.add(solver.oracle())
+        for fn in solver.get_function():
+            gen.add(solver.get_function(fn))
+        return gen.dump()
+
+    key = "\0".join([text, repr(sorted(_IPOPT.items())), _NLP_CODE])
+    return keyed_library(key, source, f"delta_ctrl_{name}", lambda lib: ca.nlpsol(name, "ipopt", str(lib), _IPOPT),
+                         ("-O0",))
 
 
 def _top(vals: NDArray[np.float64], k: int) -> NDArray[np.float64]:

@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = ["MAP_THREADS", "map_threads", "map_points", "thread_limit", "BoundedCache", "evaluate_dense", "evaluate_blocks", "compile_functions", "compile_c",
-           "build_library", "cache_dir", "compiler", "jit_enabled", "run_solver"]
+           "build_library", "keyed_library", "cache_dir", "compiler", "jit_enabled", "run_solver"]
 
 
 #: Threads of the mapped (batched) CasADi evaluations: the target machine's two cores,
@@ -462,12 +462,23 @@ def _library(source: str, name: str, cc: str, flags: tuple[str, ...], salt: str 
     around the cache (an unusable folder, a full disk), gives None and one warning per
     process.
     """
-    source_key = hashlib.sha256("\0".join([source, cc, *flags, salt, _cpu_signature()]).encode()).hexdigest()
+    return _library_by_key(_library_key(source, cc, flags, salt), lambda: source, name, cc, flags)
+
+
+def _library_key(text: str, cc: str, flags: tuple[str, ...], salt: str) -> str:
+    """The SHA-256 that names a library: of ``text`` (its source, or what determines it), compiler, flags,
+    ``salt`` and the CPU."""
+    return hashlib.sha256("\0".join([text, cc, *flags, salt, _cpu_signature()]).encode()).hexdigest()
+
+
+def _library_by_key(source_key: str, source: Callable[[], str], name: str, cc: str,
+                    flags: tuple[str, ...]) -> Path | None:
+    """:func:`_library` of the library named by ``source_key``; ``source()`` is generated only to build it."""
     try:
         lib = cache_dir() / f"{name}_{source_key[:20]}.so"
         if _verified(lib, source_key):
             return lib
-        why = _build(cc, flags, source, source_key, lib, name)
+        why = _build(cc, flags, source(), source_key, lib, name)
         if why is not None:
             _warn_once("compile", f"compiling {name} failed ({why}); using the slower fallback")
             return None
@@ -481,10 +492,10 @@ def _library(source: str, name: str, cc: str, flags: tuple[str, ...], salt: str 
         return None
 
 
-def _load(source: str, name: str, cc: str, flags: tuple[str, ...], salt: str, loader: Callable[[Path], T]) -> T | None:
-    """``loader(lib)`` on the verified library; a library that does not load is rebuilt once; None on failure."""
+def _load(library: Callable[[], Path | None], name: str, loader: Callable[[Path], T]) -> T | None:
+    """``loader(lib)`` on the verified ``library()``; a library that does not load is rebuilt once; None on failure."""
     for attempt in range(2):
-        lib = _library(source, name, cc, flags, salt)
+        lib = library()
         if lib is None:
             return None
         try:
@@ -535,7 +546,8 @@ def compile_functions(
     gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
     for f in functions:
         gen.add(f)
-    loaded = _load(gen.dump(), name, cc, flags, ca.__version__,
+    source = gen.dump()
+    loaded = _load(lambda: _library(source, name, cc, flags, ca.__version__), name,
                    lambda lib: [ca.external(f.name(), str(lib)) for f in functions])
     return list(functions) if loaded is None else loaded
 
@@ -585,3 +597,41 @@ def build_library(source: str, name: str, flags: tuple[str, ...] = ("-O2",)) -> 
     if cc is None:
         return None
     return _library(source, name, cc, flags, ca.__version__)
+
+
+def keyed_library(key: str, source: Callable[[], str], name: str, loader: Callable[[Path], T],
+                  flags: tuple[str, ...] = ("-O2",)) -> T | None:
+    """``loader`` of a shared library cached on disk under ``key``, its C ``source()`` generated and compiled
+    only when the library is missing.
+
+    For sources that cost time to generate: ``key`` must determine the source (e.g. the
+    serialised CasADi Function it is generated from, with the generator's options);
+    CasADi's version, the compiler, the flags and the CPU are added to it here. The library
+    is verified as in :func:`compile_functions` (its own SHA-256 in the sidecar, checked
+    just before it is loaded; one that does not load is rebuilt once).
+
+    Parameters
+    ----------
+    key : str
+        What determines the source (any text; hashed with the rest).
+    source : callable
+        Returns the C translation unit; called only when the library must be built.
+    name : str
+        A readable prefix of the library's file name.
+    loader : callable
+        Loads the library from its path (e.g. ``casadi.external``); a ``RuntimeError`` or
+        ``OSError`` from it counts as a library that does not load.
+    flags : tuple of str, optional
+        Compiler flags.
+
+    Returns
+    -------
+    object or None
+        What ``loader`` returned; None when there is no C compiler, compiling or loading
+        fails, or the cache is unusable (with one warning).
+    """
+    cc = compiler()
+    if cc is None:
+        return None
+    source_key = _library_key(key, cc, flags, ca.__version__)
+    return _load(lambda: _library_by_key(source_key, source, name, cc, flags), name, loader)

@@ -229,7 +229,43 @@ def test_closed_form_eigenvalues_equal_lapack(model) -> None:
         assert np.max(np.abs(hi - ev[:, -1]) / scale) < 1e-12
 
 
-def test_compiled_refinement_equals_interpreted(model: DeltaModel, engine: BoundsEngine) -> None:
+def _solver_kind(eng: BoundsEngine, name: str) -> str:
+    """"External" when the refinement solver of ``name`` runs on a compiled library, "SXFunction" when interpreted."""
+    solver = eng._nlp(name)[0]
+    kinds = {solver.get_function(f).class_name() for f in solver.get_function()}
+    assert len(kinds) == 1, kinds
+    return kinds.pop()
+
+
+def test_compiled_refinement_is_loaded_by_the_oracle_key(model: DeltaModel, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A second engine of the same configuration loads the compiled NLP from the cache without generating
+    its C (so without the symbolic derivatives); a different configuration (another torque limit: other
+    constants in the NLP) gets its own library. The cache key is the oracle's serialisation: equal for
+    the same configuration built twice, different for the other."""
+    import delta_ctrl.bounds as bounds_module
+
+    BoundsEngine(model, compiled_refinement=True)._nlp("K_G")  # compiled or found in the session's cache
+    generated: list[str] = []
+    real = bounds_module.ca.CodeGenerator
+
+    def counting(name: str, opts: dict) -> object:
+        if name.startswith("refine_"):
+            generated.append(name)
+        return real(name, opts)
+
+    monkeypatch.setattr(bounds_module.ca, "CodeGenerator", counting)
+    again = BoundsEngine(model, compiled_refinement=True)
+    assert _solver_kind(again, "K_G") == "External" and generated == []
+    heavier = DeltaModel(dataclasses.replace(model.params, payload_mass=0.3))
+    other = BoundsEngine(heavier, compiled_refinement=True)
+    assert _solver_kind(other, "K_G") == "External" and generated == ["refine_K_G_nlp.c"]
+    interpreted = BoundsEngine(model, compiled_refinement=False)
+    assert _solver_kind(interpreted, "K_G") == "SXFunction"
+    key = again._oracles["K_G"].serialize()
+    assert key == interpreted._oracles["K_G"].serialize() != other._oracles["K_G"].serialize()
+
+
+def test_compiled_refinement_equals_interpreted(model: DeltaModel) -> None:
     """IPOPT on generated C finds the same refined bounds as on CasADi's interpreter.
 
     The same NLPs from the same starts, so the refined values agree to IPOPT's tolerance
@@ -239,7 +275,10 @@ def test_compiled_refinement_equals_interpreted(model: DeltaModel, engine: Bound
     names = ["beta1", "beta2", "K_G"]
     eng = BoundsEngine(model, Workspace(joint_speed_bound=V_M), compiled_refinement=True)
     got = eng.compute(names, SAMPLES, show_progress=False)
-    interpreted = engine.compute(names, SAMPLES, show_progress=False)
+    interpreted = BoundsEngine(model, Workspace(joint_speed_bound=V_M), compiled_refinement=False).compute(
+        names, SAMPLES, show_progress=False)
+    assert {_solver_kind(eng, k) for k in names} == {"External"}  # really compiled
+    assert {_solver_kind(BoundsEngine(model, compiled_refinement=False), k) for k in names} == {"SXFunction"}
     for k in names:
         ref = interpreted[k]
         assert ref.convergence[-1][0] == got[k].convergence[-1][0] == "refined"

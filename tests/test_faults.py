@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from delta_ctrl.fileio import MARKER, atomic_directory
-from delta_ctrl.numeric import run_solver
+from delta_ctrl.numeric import compiler, keyed_library, run_solver
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -266,6 +266,33 @@ def test_damaged_library_is_detected_and_rebuilt(tmp_path: Path, clean_cache, ho
     np.testing.assert_array_equal(np.load(tmp_path / "numbers.npy"), ref_numbers)  # bit for bit, tolerance 0
     assert mm.read_bytes() == ref_libs[mm.name]  # rebuilt, identical to the clean build
     assert sorted(p.name for p in cache.iterdir()) == sorted(ref_libs)  # no temporary files left
+
+
+@pytest.mark.skipif(compiler() is None, reason="needs a C compiler")
+def test_keyed_library_generates_its_source_only_when_missing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A library cached under a key is loaded without generating its source; a damaged one is rebuilt
+    from the source, never loaded; another key is another library."""
+    import ctypes
+
+    monkeypatch.setenv("DELTA_CTRL_CACHE", str(tmp_path))
+    generated: list[str] = []
+
+    def source(value: int) -> str:
+        generated.append(str(value))
+        return f"int answer(void) {{ return {value}; }}\n"
+
+    def load(lib: Path) -> int:
+        return ctypes.CDLL(str(lib)).answer()
+
+    assert keyed_library("one", lambda: source(42), "keyed", load) == 42 and generated == ["42"]
+    assert keyed_library("one", lambda: source(42), "keyed", load) == 42 and generated == ["42"]  # found
+    (lib,) = tmp_path.glob("keyed_*.so")
+    damaged = tmp_path / "damaged"
+    damaged.write_bytes(lib.read_bytes()[:200])  # truncated: its checksum no longer matches
+    os.replace(damaged, lib)  # a new file: the loaded library's pages stay mapped
+    assert keyed_library("one", lambda: source(42), "keyed", load) == 42 and generated == ["42", "42"]
+    assert keyed_library("two", lambda: source(7), "keyed", load) == 7 and generated == ["42", "42", "7"]
+    assert len(list(tmp_path.glob("keyed_*.so"))) == 2
 
 
 @pytest.mark.parametrize("where", ["/dev/null", "afile", "/proc/delta_ctrl_cache", ""])

@@ -3,8 +3,15 @@
 - ``delta-ctrl certify`` (default: case 1, 10^5 samples): its computation after start-up
   (the CLI's ``run`` in this process, imports done), goal < 1.0 s;
 - ``delta-ctrl certify --samples 1e6``: the same, goal < 5 s;
-- the refinement of the six bounds from the same starts on compiled NLPs against the
-  interpreted ones (the previous path; ``BoundsEngine(compiled_refinement=True)``);
+- beside them, what a user's fresh ``delta-ctrl certify`` process takes: its wall time
+  minus the CLI's start-up (``python -c "import delta_ctrl.cli"``), and minus the start-up
+  with the modules certify imports (casadi, numpy, scipy.special, the bounds), each
+  sample printed (fresh processes interleaved with their start-ups, the compile cache
+  warm as a user's second and later runs find it), and the first use on a machine (an
+  empty compile cache: the sampling functions and the refinement NLPs are compiled);
+- the refinement of the six bounds from the same starts on compiled NLPs (the default when
+  a C compiler is present) against the interpreted ones (the previous path;
+  ``BoundsEngine(compiled_refinement=False)``);
 - M's extreme eigenvalues at 10^6 configurations: one closed-form evaluation for beta1
   and beta2 against two LAPACK ``eigvalsh`` calls (the previous path).
 
@@ -17,7 +24,12 @@ import argparse
 import contextlib
 import io
 import os
+import statistics
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -40,6 +52,47 @@ def certify_seconds(args: list[str], repeat: int) -> float:
     return t
 
 
+#: What a fresh process imports before certify computes (the CLI), and with the modules certify imports.
+STARTUP = {"the CLI's start-up": "import delta_ctrl.cli",
+           "start-up with certify's imports": "import delta_ctrl.cli, delta_ctrl.cli.certify, delta_ctrl.bounds, "
+                                              "delta_ctrl.certificate, delta_ctrl.trajectory"}
+
+
+def wall(cmd: list[str], env: dict[str, str] | None = None) -> float:
+    """Wall time of one run of ``cmd`` in a fresh process [s] (output discarded; it must succeed or fail
+    as certify does: exit status 0 or 1)."""
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env, check=False)
+    dt = time.perf_counter() - t0
+    if proc.returncode not in (0, 1):
+        raise RuntimeError(f"{cmd} exited with {proc.returncode}: {proc.stderr[-500:]}")
+    return dt
+
+
+def fresh_certify(rounds: int) -> None:
+    """Print fresh ``delta-ctrl certify`` processes minus each start-up, every sample, interleaved."""
+    certify = [sys.executable, "-m", "delta_ctrl.cli", "certify"]
+    runs: dict[str, list[float]] = {"certify": [], **{k: [] for k in STARTUP}}
+    for _ in range(rounds):
+        for label, code in STARTUP.items():
+            runs[label].append(wall([sys.executable, "-c", code]))
+        runs["certify"].append(wall(certify))
+    print(f"fresh process (`python -m delta_ctrl.cli certify`, {rounds} rounds): wall "
+          + " ".join(f"{t:.3f}" for t in runs["certify"]) + " s")
+    for label in STARTUP:
+        net = [c - s for c, s in zip(runs["certify"], runs[label])]
+        med = statistics.median(net)
+        print(f"  minus {label} ({' '.join(f'{t:.3f}' for t in runs[label])} s): "
+              + " ".join(f"{t:.3f}" for t in net) + f" s; median {med:.3f} s = {med:.2f} x the goal 1.0 s: "
+              f"{verdict(1.0 / med, 1.0)}")
+    with tempfile.TemporaryDirectory(prefix="bench_certify_cache_") as empty:
+        env = {**os.environ, "DELTA_CTRL_CACHE": str(Path(empty))}
+        cold = wall(certify, env)
+        start = wall([sys.executable, "-c", STARTUP["the CLI's start-up"]], env)
+    print(f"  first use on this machine (empty compile cache: the sampling functions and the five refinement "
+          f"NLPs compiled): {cold:.3f} s wall, {cold - start:.3f} s after the CLI's start-up")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
@@ -53,9 +106,11 @@ def main() -> None:
     print(f"certify --samples 1e6, computation after start-up:        {t_million:7.3f} s   "
           f"= {t_million / 5:.2f} x the goal 5 s: {verdict(5.0 / t_million, 1.0)}")
 
+    fresh_certify(args.repeat)
+
     model = DeltaModel()
     V = 8.0
-    interpreted = BoundsEngine(model, Workspace(joint_speed_bound=V))
+    interpreted = BoundsEngine(model, Workspace(joint_speed_bound=V), compiled_refinement=False)
     compiled = BoundsEngine(model, Workspace(joint_speed_bound=V), compiled_refinement=True)
     sampled = interpreted.sample(NAMES, 10**5, V_m=V, show_progress=False)
     starts = {}

@@ -80,6 +80,7 @@ __all__ = [
     "build_loop",
     "joint_margins",
     "joint_responses",
+    "state_space_response",
     "margins_from_response",
     "frequency_grid",
     "largest_stable_period",
@@ -568,8 +569,51 @@ def joint_responses(loop: SampledLoop, omega: NDArray[np.float64]) -> NDArray[np
     ndarray
         Complex, shape (n, len(omega)): L_i(e^{j omega T}) of each joint loop.
     """
-    Lw = np.moveaxis(np.asarray(loop.open_loop().frequency_response(omega).frdata), -1, 0)  # (w, n, n)
-    return np.moveaxis(loops_at_a_time(Lw), -1, 0)
+    return np.moveaxis(loops_at_a_time(state_space_response(loop.open_loop(), omega)), -1, 0)
+
+
+def state_space_response(sys: Any, omega: ArrayLike) -> NDArray[np.complex128]:
+    """The frequency response of a discrete ``control.StateSpace``, every frequency in one batched solve.
+
+    ``C (z I - A)^-1 B + D`` at ``z = exp(j omega T)``: what python-control's
+    ``frequency_response`` evaluates without Slycot (its ``horner``: one ``solve`` per
+    frequency, in a Python loop), here one stacked ``numpy.linalg.solve`` over the
+    frequencies. Each frequency is the same LAPACK call on the same matrix, so the values
+    are those of python-control bit for bit (the tests hold them with tolerance 0), in about
+    a quarter of the time for the loops here (15 states, 500 frequencies). Where python-control
+    takes another path (a system of at most one state, a frequency at a pole) it is called
+    instead.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        Discrete-time (``sys.dt`` > 0).
+    omega : array_like
+        Frequencies [rad/s] (python-control sorts them; so does this).
+
+    Returns
+    -------
+    ndarray
+        Complex, shape (len(omega), outputs, inputs).
+
+    Raises
+    ------
+    ConfigError
+        If ``sys`` is not a discrete-time system.
+    """
+    dt = sys.dt
+    if dt is None or dt is True or not (isinstance(dt, (int, float)) and dt > 0):
+        raise ConfigError(f"a discrete-time system with a sampling period is needed, got dt = {dt!r}")
+    w = np.sort(np.array(omega, dtype=float, ndmin=1))
+    A, B, C, D = (np.asarray(m) for m in (sys.A, sys.B, sys.C, sys.D))
+    n = A.shape[0]
+    if n > 1:
+        z = np.exp(1j * w * dt)
+        try:
+            return C @ np.linalg.solve(z[:, None, None] * np.eye(n) - A, B) + D  # type: ignore[no-any-return]
+        except np.linalg.LinAlgError:  # a frequency at a pole: python-control's own handling
+            pass
+    return np.moveaxis(np.asarray(sys.frequency_response(w).frdata).reshape(D.shape + (len(w),)), -1, 0)
 
 
 def loops_at_a_time(Lw: NDArray[np.complex128]) -> NDArray[np.complex128]:
@@ -1035,8 +1079,7 @@ class LoopScreen:
                 Ap.append([np.asarray(build_loop(lp, unit(E(j), Z), chain, dt).closed_loop().A) - a0 for j in range(n)])
                 Ad.append([np.asarray(build_loop(lp, unit(Z, E(j)), chain, dt).closed_loop().A) - a0 for j in range(n)])
                 for K, out in (((I, Z), Lp), ((Z, I), Ld)):
-                    resp = build_loop(lp, unit(*K), chain, dt).open_loop().frequency_response(w).frdata
-                    out.append(np.moveaxis(np.asarray(resp), -1, 0))  # (W + 1, n, n)
+                    out.append(state_space_response(build_loop(lp, unit(*K), chain, dt).open_loop(), w))  # (W + 1, n, n)
         self.A0, self.Ap, self.Ad = np.array(A0), np.array(Ap), np.array(Ad)
         self.Lp, self.Ld = np.array(Lp), np.array(Ld)
 

@@ -128,6 +128,44 @@ def test_joint_loops_from_the_mimo_response_equal_python_control_feedback(model:
             np.testing.assert_allclose(fast[i], ref, rtol=1e-9, atol=0)
 
 
+def test_state_space_response_is_python_controls_frequency_response(model: DeltaModel) -> None:
+    """The batched response against python-control's ``frequency_response`` of the same loop: bit for bit
+    (tolerance 0) where python-control solves per frequency (no Slycot), else to 1e-10 relative."""
+    import control as ct
+
+    try:
+        import slycot  # noqa: F401
+
+        exact = False
+    except ImportError:
+        exact = True
+    plant = load_plant("lab")
+    with L.single_blas_thread():
+        lp = L.linearise_plant(model, plant, model.ik([0.1, -0.05, -0.44]))
+        loop = L.build_loop(lp, L.linear_gains(Gains.paper()), L.SensorChain.from_plant(plant), 1e-3)
+        w = np.append(L.frequency_grid(1e-3), math.pi / 1e-3)
+        for sys in (loop.open_loop(), loop.closed_loop()):
+            fast = L.state_space_response(sys, w)
+            ref = np.moveaxis(np.asarray(sys.frequency_response(w).frdata), -1, 0)
+            assert fast.shape == (len(w), sys.noutputs, sys.ninputs)
+            if exact:
+                np.testing.assert_array_equal(fast, ref)
+            else:
+                np.testing.assert_allclose(fast, ref, rtol=1e-10, atol=0)
+    # python-control's own paths: one state; a frequency on a pole (z = 1 of a double integrator)
+    one = ct.ss([[0.5]], [[1.0]], [[2.0]], [[0.0]], 1e-3)
+    np.testing.assert_allclose(L.state_space_response(one, [0.0, 10.0])[:, 0, 0], 2.0 / (np.exp(1j * np.array(
+        [0.0, 10.0]) * 1e-3) - 0.5), rtol=1e-14, atol=0)
+    dbl = ct.ss([[1.0, 1e-3], [0.0, 1.0]], [[0.0], [1e-3]], [[1.0, 0.0]], [[0.0]], 1e-3)
+    with pytest.warns(RuntimeWarning, match="singular"):
+        at_pole = L.state_space_response(dbl, [0.0, 5.0])
+    assert np.isinf(at_pole[0, 0, 0].real)
+    np.testing.assert_allclose(at_pole[1, 0, 0], np.asarray(dbl.frequency_response([5.0]).frdata).ravel()[0],
+                               rtol=1e-12, atol=0)
+    with pytest.raises(ConfigError, match="discrete-time"):
+        L.state_space_response(ct.ss([[-1.0]], [[1.0]], [[1.0]], [[0.0]]), [1.0])
+
+
 def test_gain_margin_puts_the_robot_loop_on_the_stability_boundary(model: DeltaModel) -> None:
     """Scaling one joint's gains by its gain margin makes the MIMO loop marginally stable."""
     plant = load_plant("lab")

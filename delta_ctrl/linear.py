@@ -1677,6 +1677,7 @@ def analyse(
     gains_source: str = "paper",
     trajectory_points: int = TRAJECTORY_POINTS,
     trajectory_margins: bool = True,
+    known: dict[Any, PointResult] | None = None,
 ) -> LinearAnalysis:
     """The sampled-data analysis of a case at every operating point of ``kinds``.
 
@@ -1713,6 +1714,13 @@ def analyse(
         Samples of the motion analysed (poles, damping, spectral radius).
     trajectory_margins : bool
         Also the margins along the motion (about 0.15 s a point on a busy 2-core machine).
+    known : dict, optional
+        Point results of earlier analyses, taken where every input of :func:`analyse_point`
+        is equal (:func:`_point_key`: the model's parameters, the plant, the linear gains,
+        the period and frequencies, the point's name, kind, configuration, velocity and
+        acceleration, and what is computed); this analysis adds its own. The report passes
+        one dict to both cases, whose home and corners (and beta2's argmax, a bound of the
+        workspace alone) are the same loops: each is analysed once.
 
     Returns
     -------
@@ -1730,11 +1738,29 @@ def analyse(
     pts = operating_points(model, kinds, trajectory=trajectory, workspace=workspace, bounds=bounds, samples=samples,
                            trajectory_points=trajectory_points)
     omega = frequency_grid(dt)
-    named = tuple(analyse_point(model, plant, lin, p, dt, omega=omega) for p in pts if p.kind != "trajectory")
-    along = tuple(analyse_point(model, plant, lin, p, dt, limits=False, margins=trajectory_margins, omega=omega)
-                  for p in pts if p.kind == "trajectory")
+    memo = known if known is not None else {}
+
+    def point(p: OperatingPoint, limits: bool, margins: bool) -> PointResult:
+        key = _point_key(model, plant, lin, p, dt, limits, margins, omega)
+        if key not in memo:
+            memo[key] = analyse_point(model, plant, lin, p, dt, limits=limits, margins=margins, omega=omega)
+        return memo[key]
+
+    named = tuple(point(p, True, True) for p in pts if p.kind != "trajectory")
+    along = tuple(point(p, False, trajectory_margins) for p in pts if p.kind == "trajectory")
     return LinearAnalysis(case, plant.name, spec, gains_source, lin, SensorChain.from_plant(plant), dt, named, along,
                           seconds=time.perf_counter() - t0)
+
+
+def _point_key(model: DeltaModel, plant: PlantSpec, gains: LinearGains, point: OperatingPoint, dt: float,
+               limits: bool, margins: bool, omega: NDArray[np.float64]) -> tuple[Any, ...]:
+    """Every input of :func:`analyse_point` (its result is a function of them alone), as a dict key."""
+    def arr(a: Any) -> tuple[Any, ...] | None:
+        return None if a is None else (np.shape(a), np.asarray(a, dtype=float).tobytes())
+
+    return (model.params, plant, arr(gains.kp), arr(gains.kd), gains.law, gains.switching, point.name, point.kind,
+            arr(point.q), arr(point.qd), arr(point.qdd), arr(point.x), point.t, float(dt), bool(limits), bool(margins),
+            arr(omega))
 
 
 # ---------------------------------------------------------------------------- report
@@ -1769,11 +1795,12 @@ def report_section(study: Any) -> list[Any]:
         "that joint's torque, the others closed, python-control's stability_margins); T_max the largest control "
         "period with a stable loop, d_max the largest computation delay on every joint. Coulomb friction, "
         "encoder quantisation and saturation are left out.")]
+    known: dict[Any, PointResult] = {}  # the points both cases share are analysed once
     for c, cs in study.cases.items():
         an = analyse(c, study.gains, study.plant, model=study.model, trajectory=cs.trajectories["paper"],
                      bounds=cs.certificate.bounds, workspace=study.workspace,
                      trajectory_points=REPORT_TRAJECTORY_POINTS, trajectory_margins=False,
-                     gains_source=str(study.gains_file))
+                     gains_source=str(study.gains_file), known=known)
         s = an.summary()
         verdict = (f"Worst point {s['worst_point']} (joint {s['worst_joint']}): gain margin {s['gain_margin']:.3g} "
                    f"({s['gain_margin_db']:.3g} dB), phase margin {s['phase_margin_deg']:.3g} deg, delay margin "

@@ -251,6 +251,33 @@ def test_largest_stable_period_matches_the_simulator_within_one_bisection_step(m
     assert lo - (hi - lo) <= T_lin <= hi + (hi - lo), (lo, hi, T_lin)
 
 
+def test_analyses_sharing_known_points_equal_analyses_on_their_own(model: DeltaModel) -> None:
+    """Two cases' analyses with one ``known`` dict (as the report's section) give what each gives alone
+    (every number, tolerance 0); the points the cases share are analysed once, and other gains share none."""
+    plant = load_plant("lab")
+    kw = dict(model=model, kinds=("home", "corners", "trajectory"), trajectory_points=3, trajectory_margins=False)
+
+    def numbers(an: L.LinearAnalysis) -> dict:
+        d = an.as_dict()
+        d.pop("seconds")
+        return d
+
+    known: dict = {}
+    shared = [L.analyse(c, Gains.paper(), plant, known=known, **kw) for c in (1, 2)]
+    alone = [L.analyse(c, Gains.paper(), plant, **kw) for c in (1, 2)]
+    for a, b in zip(shared, alone):
+        assert json.dumps(numbers(a), sort_keys=True) == json.dumps(numbers(b), sort_keys=True)
+    # home and the 4 corners are the same loops in both cases: taken, not recomputed; the motions differ
+    assert all(p is q for p, q in zip(shared[0].points, shared[1].points))
+    assert not any(p is q for p, q in zip(shared[0].trajectory, shared[1].trajectory))
+    assert len(known) == 2 * 3 + 5
+    other = Gains.paper().replace(kd0=0.4)  # K_d 0.46 instead of 0.58 (K_p0 alone may be clipped to the same K_p)
+    mixed = L.analyse(1, other, plant, known=known, **kw)
+    assert len(known) == 2 * 3 + 5 + 5 + 3
+    assert json.dumps(numbers(mixed), sort_keys=True) == json.dumps(numbers(L.analyse(1, other, plant, **kw)),
+                                                                    sort_keys=True)
+
+
 def test_cli_linear_json_and_bad_input(tmp_path, capsys) -> None:
     from delta_ctrl.cli import main
 

@@ -17,6 +17,7 @@ plant is never tuned to reproduce the paper's numbers.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any, Sequence
@@ -33,7 +34,7 @@ from .plant import PlantSpec, load_plant
 from .simulate import Reference, SimResult, Simulator
 from .tables import Cell, Column, Table
 
-__all__ = ["protocol_runs", "PAPER_TABLES", "PAPER_QUOTED_IMPROVEMENT", "Comparison", "compare", "default_lead_in",
+__all__ = ["protocol_runs", "protocol_key", "PAPER_TABLES", "PAPER_QUOTED_IMPROVEMENT", "Comparison", "compare", "default_lead_in",
            "improvement", "mean_interval", "ensemble_statistics"]
 
 #: The paper's Tables 2 (case 1) and 3 (case 2): RMSE_x, RMSE_y, RMSE_z, RMSE [m].
@@ -65,9 +66,37 @@ RMSE_FIELDS: tuple[str, ...] = ("rmse_x", "rmse_y", "rmse_z", "rmse")
 
 
 
+def protocol_key(sim: Simulator, reference: Reference, seed: int) -> tuple[Any, ...]:
+    """What runs of the comparison's protocol depend on besides the gains, the controller and the count.
+
+    The simulator (nominal parameters, plant, period, substeps, compiled or not), the
+    reference with its hold (a SHA-256 of its samples) and the seed of the encoder offsets:
+    two runs with equal keys, gains, controller and offset are the same computation.
+
+    Parameters
+    ----------
+    sim : Simulator
+        The simulated robot.
+    reference : Reference
+        The motion with its hold, as run.
+    seed : int
+        Seed of the encoder offsets.
+
+    Returns
+    -------
+    tuple
+        Hashable; compare with ``==``.
+    """
+    digest = hashlib.sha256()
+    for a in (reference.t, reference.q, reference.qd, reference.x):
+        digest.update(np.ascontiguousarray(a, dtype=float).tobytes())
+    return (sim.model.params, sim.plant, sim.dt, sim.substeps, sim.jit, int(seed), digest.hexdigest())
+
+
 def protocol_runs(
     sim: Simulator, traj: Any, gains: Gains, specs: list[ControllerSpec], *,
     ensemble: int = 16, lead_in: float | None = None, seed: int = 0, check: bool = True,
+    known: "Comparison | None" = None,
 ) -> tuple[float, list[list[SimResult]]]:
     """The comparison's protocol (module docstring) for some controllers: hold, ensemble, the motion.
 
@@ -89,6 +118,9 @@ def protocol_runs(
         Seed of the encoder offsets.
     check : bool, optional
         Raise on a diverging run (default); else mark it (:meth:`Simulator.run_many`).
+    known : Comparison, optional
+        A comparison whose runs are taken for the controllers it ran under these very
+        inputs (:meth:`Comparison.runs_for`) instead of running them again; the others run.
 
     Returns
     -------
@@ -99,9 +131,11 @@ def protocol_runs(
     """
     lead_in = default_lead_in(gains) if lead_in is None else float(lead_in)
     ref = Reference.from_trajectory(traj).with_lead_in(lead_in)
-    runs = sim.ensemble(ref, gains, specs, n=ensemble, seed=seed, check=check)
+    given = [known.runs_for(sim, ref, gains, s, ensemble, seed) if known is not None else None for s in specs]
+    todo = [s for s, g in zip(specs, given) if g is None]
+    ran = iter(sim.ensemble(ref, gains, todo, n=ensemble, seed=seed, check=check) if todo else [])
     t0 = float(traj.t[0])
-    return lead_in, [[r.after(t0) for r in rs] for rs in runs]
+    return lead_in, [g if g is not None else [r.after(t0) for r in next(ran)] for g in given]
 
 
 def default_lead_in(gains: Gains) -> float:
@@ -168,6 +202,48 @@ class Comparison:
     """phi of ``sat`` / ``tanh`` [rad/s]."""
     info: dict[str, Any] = field(default_factory=dict)
     """Trajectory facts (duration, peaks) and settings."""
+    protocol: tuple[Any, ...] | None = None
+    """:func:`protocol_key` of the runs (:func:`compare` sets it), which lets others take them
+    (:meth:`runs_for`); None: not known (the runs are taken by nobody)."""
+
+    def runs_for(self, sim: Simulator, reference: Reference, gains: Gains, spec: ControllerSpec, n: int,
+                 seed: int) -> list[SimResult] | None:
+        """This comparison's runs of ``spec``, cut to the motion, if they are the runs asked for, else None.
+
+        They are when the inputs are equal: :func:`protocol_key` (simulator, reference with
+        its hold, seed), the gains, the controller (law, switch and phi of this comparison)
+        and the encoder offsets (the first ``n`` of this comparison's, compared as arrays).
+
+        Parameters
+        ----------
+        sim : Simulator
+            The simulated robot that would run them.
+        reference : Reference
+            The motion with its hold.
+        gains : Gains
+            The gains.
+        spec : ControllerSpec
+            The controller.
+        n : int
+            Realisations (one with an exact sensor).
+        seed : int
+            Seed of the encoder offsets.
+
+        Returns
+        -------
+        list of SimResult or None
+            ``n`` runs cut to the motion (the objects of :attr:`runs`), or None.
+        """
+        runs = self.runs.get(spec.law)
+        if (self.protocol is None or runs is None or gains != self.gains
+                or spec != ControllerSpec(spec.law, self.switch, self.boundary_layer)
+                or self.protocol != protocol_key(sim, reference, seed)):
+            return None
+        m = n if sim.plant.encoder_counts else 1
+        if not 1 <= m <= len(runs) or not np.array_equal(sim.encoder_offsets(m, seed),
+                                                         sim.encoder_offsets(len(runs), seed)[:m]):
+            return None
+        return list(runs[:m])
 
     def statistics(self, law: str) -> dict[str, float]:
         """Ensemble mean of every metric of ``law``, with the spread and 95 % interval of the RMSE [m].
@@ -637,5 +713,6 @@ def compare(
     lead_in, runs = protocol_runs(sim, traj, gains, specs, ensemble=ensemble, lead_in=lead_in, seed=seed)
     motion = dict(zip(CONTROL_LAWS, runs))
     info = {"duration": traj.duration, "samples": len(traj.t), "peaks": traj.peaks()}
+    key = protocol_key(sim, Reference.from_trajectory(traj).with_lead_in(lead_in), seed)
     return Comparison(case=case, plant=spec_plant, time_law=time_law, switch=switch, gains=gains,
-                      runs=motion, lead_in=lead_in, boundary_layer=boundary_layer, info=info)
+                      runs=motion, lead_in=lead_in, boundary_layer=boundary_layer, info=info, protocol=key)

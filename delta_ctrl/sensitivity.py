@@ -255,6 +255,7 @@ def sensitivity(
     ensemble: int = DEFAULT_SENSITIVITY_ENSEMBLE,
     boundary_layer: float = DEFAULT_BOUNDARY_LAYER,
     seed: int = 0,
+    known: Comparison | None = None,
 ) -> Sensitivity:
     """Run the comparison of case ``case`` under every combination of hold, gain reading and switch.
 
@@ -281,6 +282,11 @@ def sensitivity(
         phi of sat and tanh in the joint-side reading [rad/s].
     seed : int, optional
         Seed of the encoder offsets (the same offsets for every reading: paired).
+    known : Comparison, optional
+        A comparison whose runs are taken where they are this function's own runs (the same
+        simulator, hold, gains, law, switch and encoder offsets:
+        :meth:`~delta_ctrl.compare.Comparison.runs_for`), e.g. :func:`~delta_ctrl.compare.compare`'s
+        with its defaults, which are the default reading's runs; the others run.
 
     Returns
     -------
@@ -317,24 +323,27 @@ def sensitivity(
     # NPD has no switching term: one run per reading serves every switch
     combos = [(rd, sw, law) for rd in readings for sw in switches for law in CONTROL_LAWS
               if law != "npd" or sw == switches[0]]
-    run_gains, run_specs, run_offsets = [], [], []
+    controllers = []
     for rd, sw, law in combos:
         g, phi_factor = reading_gains(gains, law, rd, ratio)
-        for o in offsets:
-            run_gains.append(g)
-            run_specs.append(ControllerSpec(law, sw, boundary_layer * phi_factor))
-            run_offsets.append(o)
+        controllers.append((g, ControllerSpec(law, sw, boundary_layer * phi_factor)))
     t0 = float(traj.t[0])
     out: dict[Reading, Comparison] = {}
     for hold in holds:
         ref = Reference.from_trajectory(traj).with_lead_in(float(hold))
-        runs = sim.run_many(ref, run_gains, run_specs, encoder_offsets=run_offsets)
+        given = [known.runs_for(sim, ref, g, spec, n, seed) if known is not None else None for g, spec in controllers]
+        todo = [c for c, got in zip(controllers, given) if got is None]
+        runs = sim.run_many(ref, [g for g, _ in todo for _ in offsets], [sp for _, sp in todo for _ in offsets],
+                            encoder_offsets=[o for _ in todo for o in offsets]) if todo else []
         k = 0
         grouped: dict[tuple[str, str], dict[str, list[Any]]] = {}
         npd: dict[str, list[Any]] = {}
-        for rd, sw, law in combos:
-            motion_runs = [r.after(t0) for r in runs[k:k + n]]
-            k += n
+        for (rd, sw, law), got in zip(combos, given):
+            if got is None:
+                motion_runs = [r.after(t0) for r in runs[k:k + n]]
+                k += n
+            else:
+                motion_runs = got
             if law == "npd":
                 npd[rd] = motion_runs
             grouped.setdefault((rd, sw), {})[law] = motion_runs
@@ -370,6 +379,6 @@ def report_section(study: Any) -> list[Any]:
         "The default row is the reading of the comparison section (its numbers differ by the ensemble size).")]
     for c in study.cases:
         res = sensitivity(c, plant=study.plant, gains=study.gains, model=study.model,
-                          ensemble=study.settings.sensitivity_ensemble)
+                          ensemble=study.settings.sensitivity_ensemble, known=study.cases[c].comparison)
         out += [Heading(f"Case {c}"), res.table(), Bullets(tuple(res.conclusion_lines()))]
     return out

@@ -59,7 +59,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -73,6 +73,9 @@ from .model import DeltaModel
 from .plant import PlantSpec
 from .simulate import Reference, SimResult, Simulator
 from .tables import Table
+
+if TYPE_CHECKING:
+    from .compare import Comparison
 
 __all__ = [
     "DEFAULT_BOUNDS",
@@ -382,6 +385,11 @@ class TuningProblem:
     stability : StabilityRequirement or None, optional
         What the sampled loop must have at every point of the screen (default
         :class:`~delta_ctrl.linear.StabilityRequirement` ()); None: no stability constraint.
+    known : Comparison, optional
+        A comparison whose runs the verification takes where they are its own runs (the
+        same simulator, motion, hold, gains, law and encoder offsets:
+        :meth:`~delta_ctrl.compare.Comparison.runs_for`), e.g. the paper's gains in a report
+        that has run the comparison already.
 
     Raises
     ------
@@ -398,6 +406,7 @@ class TuningProblem:
         certified: bool = False, search_ensemble: int = DEFAULT_SEARCH_ENSEMBLE,
         plants: Sequence[PlantSpec] | None = None, seed: int = 0, lead_in: float | None = None,
         verify_ensemble: int = 16, stability: StabilityRequirement | None = StabilityRequirement(),
+        known: Comparison | None = None,
     ) -> None:
         self.model, self.plant, self.motion, self.spec = model, plant, motion, spec
         self.base = base or Gains.paper()
@@ -424,6 +433,7 @@ class TuningProblem:
         self.verify_ensemble = int(verify_ensemble)
         self.evaluations = 0
         self.stability = stability
+        self.known = known
         self._screen: LoopScreen | None = None
         self._points: list[Any] | None = None
 
@@ -755,7 +765,7 @@ class TuningProblem:
         phi = self.spec.boundary_layer if phi is None else float(phi)
         spec = ControllerSpec(self.spec.law, self.spec.switch, phi)
         lead_in, runs = protocol_runs(self.sim, self.motion, gains, [spec], ensemble=self.verify_ensemble,
-                                      lead_in=self.lead_in, check=False)
+                                      lead_in=self.lead_in, check=False, known=self.known)
         ev = self._judge(gains, phi, runs[0], lead_in, self.stability_of([(gains, phi)])[0])
         return dataclasses.replace(ev, runs=tuple(runs[0])) if keep_runs else ev
 
@@ -1295,7 +1305,9 @@ def verified_tuned(study: Any, case: int) -> tuple[TuningProblem, dict[str, Eval
     -------
     (TuningProblem, dict of str to Evaluation)
         The problem (NPD-SMC, sign, the case's bounds) and the verified rows by label
-        (``paper``, ``synthesised``, then the labels of :data:`SHIPPED_TUNED`).
+        (``paper``, ``synthesised``, then the labels of :data:`SHIPPED_TUNED`). A row whose
+        runs the case's comparison ran already (the paper's gains, when they are the study's)
+        takes them (``known``) instead of running them again.
     """
     key = ("tuning.verified_tuned", case)
     if key not in study.results:
@@ -1305,7 +1317,7 @@ def verified_tuned(study: Any, case: int) -> tuple[TuningProblem, dict[str, Eval
         traj = cs.trajectories["paper"]
         problem = TuningProblem(study.model, study.plant, traj, ControllerSpec("npd-smc", "sign"),
                                 certificate=(values, np.asarray(traj.qd), np.asarray(traj.qdd)),
-                                search_ensemble=4, verify_ensemble=study.settings.ensemble)
+                                search_ensemble=4, verify_ensemble=study.settings.ensemble, known=cs.comparison)
         shipped = shipped_tuned_gains(case)
         rows = table_rows(problem, {label: (g, problem.spec.boundary_layer) for label, g in shipped.items()},
                           keep_runs=True)

@@ -53,6 +53,28 @@ def test_one_reading_equals_the_comparison_run_on_its_own(model: DeltaModel) -> 
     assert len(lines) == len(res.conclusions()) and all(line.endswith(".") for line in lines)
 
 
+def test_sensitivity_taking_the_comparisons_runs_equals_running_them(model: DeltaModel) -> None:
+    """With ``known`` (compare's own runs, 3 realisations) the default reading takes the comparison's first 2
+    runs of each law, and every number of the sensitivity is what it is when they run again (tolerance 0)."""
+    cmp = compare(1, plant="lab", model=model, ensemble=3)
+    kw = dict(plant="lab", model=model, holds=(0.5, 8.0), readings=("joint", "motor"), switches=("sign", "sat"),
+              ensemble=2)
+    took = sensitivity(1, known=cmp, **kw)
+    ran = sensitivity(1, **kw)
+    assert json.dumps(took.as_dict(), sort_keys=True) == json.dumps(ran.as_dict(), sort_keys=True)
+    default = took.comparisons[Reading(8.0, "joint", "sign")]
+    for law in CONTROL_LAWS:
+        assert all(a is b for a, b in zip(default.runs[law], cmp.runs[law][:2]))  # taken, not run
+    assert not any(r is s for rs in took.comparisons[Reading(0.5, "joint", "sign")].runs.values()
+                   for r in rs for s in cmp.runs["npd-smc"])  # another hold: run
+    # the comparison's runs serve only their own protocol: other seed, gains or a longer ensemble run afresh
+    for other in (sensitivity(1, known=cmp, seed=1, **{**kw, "holds": (8.0,)}),
+                  sensitivity(1, known=cmp, gains=Gains.paper().replace(h=1.9), **{**kw, "holds": (8.0,)}),
+                  sensitivity(1, known=cmp, **{**kw, "holds": (8.0,), "ensemble": 4})):
+        assert not any(r is s for rs in other.comparisons[Reading(8.0, "joint", "sign")].runs.values()
+                       for r in rs for law in CONTROL_LAWS for s in cmp.runs[law])
+
+
 def test_compare_sensitivity_cli(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["compare", "--case", "2", "--plant", "nominal", "--sensitivity", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)

@@ -182,3 +182,25 @@ def test_search_hold_follows_the_measured_rule() -> None:
     assert search_hold(PAPER.replace(lam=3.0), smc) == 2.0  # 1.33 s -> 2 s
     assert search_hold(PAPER, npd) == 4.0  # 4 K_dmax / K_pmin = 2.33 s -> 4 s
     assert search_hold(PAPER.replace(lam=0.01), smc) == 20.0  # at most 20 s
+
+
+def test_verification_taking_the_comparisons_runs_equals_running_them(model: DeltaModel) -> None:
+    """With ``known`` the paper's row takes compare's NPD-SMC runs (the same protocol, first 2 of 3 offsets) and
+    every figure of the row is what it is when they run again (tolerance 0); other gains run afresh."""
+    from delta_ctrl.compare import compare
+    from delta_ctrl.plant import load_plant
+    from delta_ctrl.trajectory import case_trajectory
+
+    lab = load_plant("lab")
+    cmp = compare(1, plant=lab, model=model, ensemble=3)
+    traj = case_trajectory(1, model=model)
+    took, ran = (TuningProblem(model, lab, traj, ControllerSpec("npd-smc", "sign"), verify_ensemble=2, stability=None,
+                               known=k) for k in (cmp, None))
+    a, b = took.verify(PAPER, keep_runs=True), ran.verify(PAPER, keep_runs=True)
+    assert a.runs is not None and all(r is s for r, s in zip(a.runs, cmp.runs["npd-smc"][:2]))
+    assert a.as_dict() == b.as_dict()
+    for x, y in zip(a.runs, b.runs):
+        np.testing.assert_array_equal(x.q, y.q)
+        np.testing.assert_array_equal(x.tau, y.tau)
+    other = took.verify(PAPER.replace(h=1.9), keep_runs=True)
+    assert other.runs is not None and not any(r is s for r in other.runs for s in cmp.runs["npd-smc"])

@@ -80,6 +80,7 @@ __all__ = [
     "build_loop",
     "joint_margins",
     "joint_responses",
+    "state_space_response",
     "margins_from_response",
     "frequency_grid",
     "largest_stable_period",
@@ -568,8 +569,51 @@ def joint_responses(loop: SampledLoop, omega: NDArray[np.float64]) -> NDArray[np
     ndarray
         Complex, shape (n, len(omega)): L_i(e^{j omega T}) of each joint loop.
     """
-    Lw = np.moveaxis(np.asarray(loop.open_loop().frequency_response(omega).frdata), -1, 0)  # (w, n, n)
-    return np.moveaxis(loops_at_a_time(Lw), -1, 0)
+    return np.moveaxis(loops_at_a_time(state_space_response(loop.open_loop(), omega)), -1, 0)
+
+
+def state_space_response(sys: Any, omega: ArrayLike) -> NDArray[np.complex128]:
+    """The frequency response of a discrete ``control.StateSpace``, every frequency in one batched solve.
+
+    ``C (z I - A)^-1 B + D`` at ``z = exp(j omega T)``: what python-control's
+    ``frequency_response`` evaluates without Slycot (its ``horner``: one ``solve`` per
+    frequency, in a Python loop), here one stacked ``numpy.linalg.solve`` over the
+    frequencies. Each frequency is the same LAPACK call on the same matrix, so the values
+    are those of python-control bit for bit (the tests hold them with tolerance 0), in about
+    a quarter of the time for the loops here (15 states, 500 frequencies). Where python-control
+    takes another path (a system of at most one state, a frequency at a pole) it is called
+    instead.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        Discrete-time (``sys.dt`` > 0).
+    omega : array_like
+        Frequencies [rad/s] (python-control sorts them; so does this).
+
+    Returns
+    -------
+    ndarray
+        Complex, shape (len(omega), outputs, inputs).
+
+    Raises
+    ------
+    ConfigError
+        If ``sys`` is not a discrete-time system.
+    """
+    dt = sys.dt
+    if dt is None or dt is True or not (isinstance(dt, (int, float)) and dt > 0):
+        raise ConfigError(f"a discrete-time system with a sampling period is needed, got dt = {dt!r}")
+    w = np.sort(np.array(omega, dtype=float, ndmin=1))
+    A, B, C, D = (np.asarray(m) for m in (sys.A, sys.B, sys.C, sys.D))
+    n = A.shape[0]
+    if n > 1:
+        z = np.exp(1j * w * dt)
+        try:
+            return C @ np.linalg.solve(z[:, None, None] * np.eye(n) - A, B) + D  # type: ignore[no-any-return]
+        except np.linalg.LinAlgError:  # a frequency at a pole: python-control's own handling
+            pass
+    return np.moveaxis(np.asarray(sys.frequency_response(w).frdata).reshape(D.shape + (len(w),)), -1, 0)
 
 
 def loops_at_a_time(Lw: NDArray[np.complex128]) -> NDArray[np.complex128]:
@@ -1035,8 +1079,7 @@ class LoopScreen:
                 Ap.append([np.asarray(build_loop(lp, unit(E(j), Z), chain, dt).closed_loop().A) - a0 for j in range(n)])
                 Ad.append([np.asarray(build_loop(lp, unit(Z, E(j)), chain, dt).closed_loop().A) - a0 for j in range(n)])
                 for K, out in (((I, Z), Lp), ((Z, I), Ld)):
-                    resp = build_loop(lp, unit(*K), chain, dt).open_loop().frequency_response(w).frdata
-                    out.append(np.moveaxis(np.asarray(resp), -1, 0))  # (W + 1, n, n)
+                    out.append(state_space_response(build_loop(lp, unit(*K), chain, dt).open_loop(), w))  # (W + 1, n, n)
         self.A0, self.Ap, self.Ad = np.array(A0), np.array(Ap), np.array(Ad)
         self.Lp, self.Ld = np.array(Lp), np.array(Ld)
 
@@ -1634,6 +1677,7 @@ def analyse(
     gains_source: str = "paper",
     trajectory_points: int = TRAJECTORY_POINTS,
     trajectory_margins: bool = True,
+    known: dict[Any, PointResult] | None = None,
 ) -> LinearAnalysis:
     """The sampled-data analysis of a case at every operating point of ``kinds``.
 
@@ -1670,6 +1714,13 @@ def analyse(
         Samples of the motion analysed (poles, damping, spectral radius).
     trajectory_margins : bool
         Also the margins along the motion (about 0.15 s a point on a busy 2-core machine).
+    known : dict, optional
+        Point results of earlier analyses, taken where every input of :func:`analyse_point`
+        is equal (:func:`_point_key`: the model's parameters, the plant, the linear gains,
+        the period and frequencies, the point's name, kind, configuration, velocity and
+        acceleration, and what is computed); this analysis adds its own. The report passes
+        one dict to both cases, whose home and corners (and beta2's argmax, a bound of the
+        workspace alone) are the same loops: each is analysed once.
 
     Returns
     -------
@@ -1687,11 +1738,29 @@ def analyse(
     pts = operating_points(model, kinds, trajectory=trajectory, workspace=workspace, bounds=bounds, samples=samples,
                            trajectory_points=trajectory_points)
     omega = frequency_grid(dt)
-    named = tuple(analyse_point(model, plant, lin, p, dt, omega=omega) for p in pts if p.kind != "trajectory")
-    along = tuple(analyse_point(model, plant, lin, p, dt, limits=False, margins=trajectory_margins, omega=omega)
-                  for p in pts if p.kind == "trajectory")
+    memo = known if known is not None else {}
+
+    def point(p: OperatingPoint, limits: bool, margins: bool) -> PointResult:
+        key = _point_key(model, plant, lin, p, dt, limits, margins, omega)
+        if key not in memo:
+            memo[key] = analyse_point(model, plant, lin, p, dt, limits=limits, margins=margins, omega=omega)
+        return memo[key]
+
+    named = tuple(point(p, True, True) for p in pts if p.kind != "trajectory")
+    along = tuple(point(p, False, trajectory_margins) for p in pts if p.kind == "trajectory")
     return LinearAnalysis(case, plant.name, spec, gains_source, lin, SensorChain.from_plant(plant), dt, named, along,
                           seconds=time.perf_counter() - t0)
+
+
+def _point_key(model: DeltaModel, plant: PlantSpec, gains: LinearGains, point: OperatingPoint, dt: float,
+               limits: bool, margins: bool, omega: NDArray[np.float64]) -> tuple[Any, ...]:
+    """Every input of :func:`analyse_point` (its result is a function of them alone), as a dict key."""
+    def arr(a: Any) -> tuple[Any, ...] | None:
+        return None if a is None else (np.shape(a), np.asarray(a, dtype=float).tobytes())
+
+    return (model.params, plant, arr(gains.kp), arr(gains.kd), gains.law, gains.switching, point.name, point.kind,
+            arr(point.q), arr(point.qd), arr(point.qdd), arr(point.x), point.t, float(dt), bool(limits), bool(margins),
+            arr(omega))
 
 
 # ---------------------------------------------------------------------------- report
@@ -1726,11 +1795,12 @@ def report_section(study: Any) -> list[Any]:
         "that joint's torque, the others closed, python-control's stability_margins); T_max the largest control "
         "period with a stable loop, d_max the largest computation delay on every joint. Coulomb friction, "
         "encoder quantisation and saturation are left out.")]
+    known: dict[Any, PointResult] = {}  # the points both cases share are analysed once
     for c, cs in study.cases.items():
         an = analyse(c, study.gains, study.plant, model=study.model, trajectory=cs.trajectories["paper"],
                      bounds=cs.certificate.bounds, workspace=study.workspace,
                      trajectory_points=REPORT_TRAJECTORY_POINTS, trajectory_margins=False,
-                     gains_source=str(study.gains_file))
+                     gains_source=str(study.gains_file), known=known)
         s = an.summary()
         verdict = (f"Worst point {s['worst_point']} (joint {s['worst_joint']}): gain margin {s['gain_margin']:.3g} "
                    f"({s['gain_margin_db']:.3g} dB), phase margin {s['phase_margin_deg']:.3g} deg, delay margin "

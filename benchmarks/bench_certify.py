@@ -7,8 +7,10 @@
   minus the CLI's start-up (``python -c "import delta_ctrl.cli"``), and minus the start-up
   with the modules certify imports (casadi, numpy, scipy.special, the bounds), each
   sample printed (fresh processes interleaved with their start-ups, the compile cache
-  warm as a user's second and later runs find it), and the first use on a machine (an
-  empty compile cache: the sampling functions and the refinement NLPs are compiled);
+  warm as a user's second and later runs find it; as Python is set here and, where
+  ``PYTHONDONTWRITEBYTECODE`` is set, also with Python's bytecode cache, its default),
+  and the first use on a machine (an empty compile cache: the sampling functions and the
+  refinement NLPs are compiled);
 - the refinement of the six bounds from the same starts on compiled NLPs (the default when
   a C compiler is present) against the interpreted ones (the previous path;
   ``BoundsEngine(compiled_refinement=False)``);
@@ -69,15 +71,16 @@ def wall(cmd: list[str], env: dict[str, str] | None = None) -> float:
     return dt
 
 
-def fresh_certify(rounds: int) -> None:
+def fresh_certify(rounds: int, env: dict[str, str], what: str) -> None:
     """Print fresh ``delta-ctrl certify`` processes minus each start-up, every sample, interleaved."""
     certify = [sys.executable, "-m", "delta_ctrl.cli", "certify"]
+    wall(certify, env)  # the first run writes what later runs find (compile cache, bytecode)
     runs: dict[str, list[float]] = {"certify": [], **{k: [] for k in STARTUP}}
     for _ in range(rounds):
         for label, code in STARTUP.items():
-            runs[label].append(wall([sys.executable, "-c", code]))
-        runs["certify"].append(wall(certify))
-    print(f"fresh process (`python -m delta_ctrl.cli certify`, {rounds} rounds): wall "
+            runs[label].append(wall([sys.executable, "-c", code], env))
+        runs["certify"].append(wall(certify, env))
+    print(f"fresh process, {what} (`python -m delta_ctrl.cli certify`, {rounds} rounds): wall "
           + " ".join(f"{t:.3f}" for t in runs["certify"]) + " s")
     for label in STARTUP:
         net = [c - s for c, s in zip(runs["certify"], runs[label])]
@@ -85,12 +88,29 @@ def fresh_certify(rounds: int) -> None:
         print(f"  minus {label} ({' '.join(f'{t:.3f}' for t in runs[label])} s): "
               + " ".join(f"{t:.3f}" for t in net) + f" s; median {med:.3f} s = {med:.2f} x the goal 1.0 s: "
               f"{verdict(1.0 / med, 1.0)}")
+
+
+def first_use() -> None:
+    """Print a fresh ``delta-ctrl certify`` with an empty compile cache (the first use on a machine)."""
     with tempfile.TemporaryDirectory(prefix="bench_certify_cache_") as empty:
         env = {**os.environ, "DELTA_CTRL_CACHE": str(Path(empty))}
-        cold = wall(certify, env)
+        cold = wall([sys.executable, "-m", "delta_ctrl.cli", "certify"], env)
         start = wall([sys.executable, "-c", STARTUP["the CLI's start-up"]], env)
-    print(f"  first use on this machine (empty compile cache: the sampling functions and the five refinement "
+    print(f"first use on this machine (empty compile cache: the sampling functions and the five refinement "
           f"NLPs compiled): {cold:.3f} s wall, {cold - start:.3f} s after the CLI's start-up")
+
+
+def fresh_processes(rounds: int) -> None:
+    """:func:`fresh_certify` as Python is set here, and with Python's bytecode cache when it is off here
+    (``PYTHONDONTWRITEBYTECODE``: every import compiles delta_ctrl's sources again, which a user's
+    Python, writing its bytecode cache by default, does once), then :func:`first_use`."""
+    fresh_certify(rounds, dict(os.environ), "Python as set here" + (
+        " (PYTHONDONTWRITEBYTECODE: no bytecode cache)" if os.environ.get("PYTHONDONTWRITEBYTECODE") else ""))
+    if os.environ.get("PYTHONDONTWRITEBYTECODE"):
+        with tempfile.TemporaryDirectory(prefix="bench_certify_pyc_") as pyc:
+            env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+            fresh_certify(rounds, {**env, "PYTHONPYCACHEPREFIX": pyc}, "with Python's bytecode cache (its default)")
+    first_use()
 
 
 def main() -> None:
@@ -106,7 +126,7 @@ def main() -> None:
     print(f"certify --samples 1e6, computation after start-up:        {t_million:7.3f} s   "
           f"= {t_million / 5:.2f} x the goal 5 s: {verdict(5.0 / t_million, 1.0)}")
 
-    fresh_certify(args.repeat)
+    fresh_processes(args.repeat)
 
     model = DeltaModel()
     V = 8.0

@@ -77,7 +77,7 @@ from .errors import ConfigError, WorkspaceError
 from .mismatch import Mismatch
 from .model import DeltaModel, _unstack
 from .params import lumped_masses
-from .numeric import compile_functions, keyed_library, evaluate_blocks, evaluate_dense, map_points, map_threads, run_solver
+from .numeric import compile_functions, keyed_library, merge_subexpressions, evaluate_blocks, evaluate_dense, map_points, map_threads, run_solver
 from .tables import Cell, Column, Table, count_text
 from .workspace import SpeedBound, Workspace, sobol_chunks
 
@@ -429,8 +429,11 @@ def _progress(enabled: bool) -> Callable[[str], None]:
 
 
 def _compile(fn: ca.Function, jit: bool) -> ca.Function:
-    """``fn`` (SX) compiled to C when ``jit`` (as the model's batched path, cached on disk); else as it is."""
-    return compile_functions([fn], f"delta_ctrl_bounds_{fn.name()}", ("-O1",))[0] if jit else fn
+    """``fn`` (SX) with its common subexpressions merged, compiled to C when ``jit`` (as the model's batched path,
+    cached on disk: a process that finds it merges nothing, :func:`~delta_ctrl.numeric.compile_functions`)."""
+    if jit:
+        return compile_functions([fn], f"delta_ctrl_bounds_{fn.name()}", ("-O1",), merge=True)[0]
+    return merge_subexpressions(fn)
 
 
 # ---------------------------------------------------------------------------- the bound classes
@@ -1086,7 +1089,7 @@ class BoundsEngine:
     def _disturbance(self, Q, QD, TH, A, Cc, W) -> NDArray[np.float64]:
         if self._d_fun is None:
             s = [ca.SX.sym(n, k) for n, k in (("q", 3), ("qd", 3), ("theta", 6), ("a", 3), ("c", 3), ("w", 3))]
-            self._d_fun = _compile(ca.Function("disturbance", s, [ca.cse(self._d_expr(*s))]), self.model.jit)
+            self._d_fun = _compile(ca.Function("disturbance", s, [self._d_expr(*s)]), self.model.jit)
         return evaluate_blocks(self._d_map, [Q, QD, TH, A, Cc, W], _BLOCK)[0].T
 
     def _d_map(self, n: int) -> ca.Function:
@@ -1161,7 +1164,7 @@ class BoundsEngine:
                 layout[k].append(len(outs) - 1 - n_check)
                 if not blocks:
                     of_q[fn] = len(outs) - 1 - n_check
-        fn = ca.Function("bound_terms_" + "_".join(names), syms, ca.cse(outs))
+        fn = ca.Function("bound_terms_" + "_".join(names), syms, outs)
         entry = (_compile(fn, self.model.jit), keys, layout, checker, n_check)
         self._terms_fns[names] = entry
         return entry
@@ -1338,7 +1341,7 @@ class BoundsEngine:
         """The IPOPT solver of ``bound``'s NLP family for refinement lane ``lane`` (one per engine, family and
         lane: a solver never runs on two threads at once).
 
-        The NLP's oracle (objective and constraints, :meth:`_oracle`) is built once per
+        The NLP's oracle (objective and constraints, :func:`_oracle`) is built once per
         family; each lane's solver is loaded from the oracle's compiled library
         (:attr:`compiled_refinement`, :func:`_compiled_solver`) or built on it in CasADi's
         interpreter. ``built``: the family's :class:`RefinementNLP` and objective, when the
@@ -1354,7 +1357,7 @@ class BoundsEngine:
             name = f"refine_{family}"
             solver = _compiled_solver(oracle, name) if self.compiled_refinement else None
             if solver is None:
-                solver = ca.nlpsol(name, "ipopt", oracle, _IPOPT)
+                solver = ca.nlpsol(name, "ipopt", _merged_oracle(oracle), _IPOPT)
             self._solvers[(family, lane)] = solver
         return solver
 
@@ -1629,17 +1632,27 @@ class _Done:
 
 
 def _oracle(bound: SampledBound, nlp: RefinementNLP, obj: ca.SX) -> ca.Function:
-    """The oracle of a refinement NLP: ``(x, p) -> (f, g)`` (see :meth:`BoundsEngine._nlp`), as ``nlpsol`` takes it."""
+    """The oracle of a refinement NLP: ``(x, p) -> (f, g)`` (see :meth:`BoundsEngine._nlp`), as ``nlpsol`` takes it
+    once the common subexpressions of its objective are merged (:func:`_merged_oracle`)."""
     z = ca.vertcat(*nlp.blocks.values())
     sense = -1.0 if bound.sense == "max" else 1.0
     scale = ca.SX.sym("scale")  # the objective at the start: IPOPT works on O(1) numbers
     g = ca.vertcat(*nlp.g) if nlp.g else ca.SX(0, 1)
-    return ca.Function("nlp", [z, ca.vertcat(nlp.V, scale)], [ca.cse(sense * obj / scale), g],
-                       ["x", "p"], ["f", "g"])
+    return ca.Function("nlp", [z, ca.vertcat(nlp.V, scale)], [sense * obj / scale, g], ["x", "p"], ["f", "g"])
+
+
+def _merged_oracle(oracle: ca.Function) -> ca.Function:
+    """:func:`_oracle` with the common subexpressions of its objective merged (``casadi.cse``), as ``nlpsol``
+    takes it (the constraints as they are: merging them with the objective would change the order in
+    which the derivatives add up, so their last bits)."""
+    args = [ca.SX.sym(oracle.name_in(i), oracle.sparsity_in(i)) for i in range(oracle.n_in())]
+    f, g = oracle.call(args)
+    return ca.Function(oracle.name(), args, [ca.cse(f), g], oracle.name_in(), oracle.name_out())
 
 
 #: What, besides the oracle and the options, makes the C of a compiled refinement NLP (part of its cache key).
-_NLP_CODE = "nlpsol ipopt; C of the oracle and of every get_function(); CodeGenerator with_header=False"
+_NLP_CODE = ("_merged_oracle; nlpsol ipopt; C of the oracle and of every get_function(); "
+             "CodeGenerator with_header=False")
 
 
 def _compiled_solver(oracle: ca.Function, name: str) -> ca.Function | None:
@@ -1648,10 +1661,11 @@ def _compiled_solver(oracle: ca.Function, name: str) -> ca.Function | None:
 
     The library is cached on disk (:func:`~delta_ctrl.numeric.keyed_library`) under the
     SHA-256 of the oracle's serialisation, the IPOPT options and :data:`_NLP_CODE` (with
-    CasADi's version, the compiler, the flags and the CPU): ``nlpsol`` derives the
-    derivatives from exactly those, so a library found under that key is the one the
-    oracle gives, and a certify that finds it builds no symbolic derivatives. On a miss
-    the source is generated from the deserialised key (the solver built in CasADi's
+    CasADi's version, the compiler, the flags and the CPU): the merged oracle and the
+    derivatives ``nlpsol`` derives from it are functions of exactly those, so a library
+    found under that key is the one the oracle gives, and a certify that finds it merges
+    no subexpressions and builds no symbolic derivatives. On a miss the source is
+    generated from the deserialised key (merged, the solver built in CasADi's
     interpreter, then its functions generated as C) and compiled without optimisation
     (``-O0``): the functions are long straight-line code, which gcc optimises slowly for
     a small gain.
@@ -1659,7 +1673,7 @@ def _compiled_solver(oracle: ca.Function, name: str) -> ca.Function | None:
     text = oracle.serialize()
 
     def source() -> str:
-        solver = ca.nlpsol(name, "ipopt", ca.Function.deserialize(text), _IPOPT)
+        solver = ca.nlpsol(name, "ipopt", _merged_oracle(ca.Function.deserialize(text)), _IPOPT)
         gen = ca.CodeGenerator(f"{name}_nlp.c", {"with_header": False})
         gen.add(solver.oracle())
         for fn in solver.get_function():

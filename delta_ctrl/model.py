@@ -50,7 +50,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .config import as_array
 from .errors import ConfigError, WorkspaceError
-from .numeric import compile_functions, evaluate_blocks, evaluate_dense, jit_enabled, map_points
+from .numeric import compile_functions, evaluate_blocks, evaluate_dense, jit_enabled, map_points, merge_subexpressions
 from .params import INERTIAL_PARAMETERS, DeltaParams
 
 __all__ = ["DeltaModel", "ModelFunctions", "ARM_AZIMUTHS", "HOME_POSITION"]
@@ -654,15 +654,18 @@ class DeltaModel:
         fn = self._compiled_cache.get(name)
         if fn is not None:
             return fn
-        if name.endswith("#checked"):
+        merge = name.endswith("#checked")  # the fused checks share subexpressions with the function
+        if merge:
             base_name = name[: -len("#checked")]
             base: ca.Function = getattr(self.functions, base_name)
             syms = [ca.SX.sym(base.name_in(i), base.size_in(i)) for i in range(base.n_in())]
-            outs = self.checked_outputs(base_name, syms)
-            expr_fn = ca.Function(base_name + "_checked", syms, [ca.cse(o) for o in outs])
+            expr_fn = ca.Function(base_name + "_checked", syms, self.checked_outputs(base_name, syms))
         else:
             expr_fn = getattr(self.functions, name)
-        fn = compile_functions([expr_fn], f"delta_ctrl_{expr_fn.name()}", ("-O2",))[0] if self.jit else expr_fn
+        if self.jit:
+            fn = compile_functions([expr_fn], f"delta_ctrl_{expr_fn.name()}", ("-O2",), merge=merge)[0]
+        else:
+            fn = merge_subexpressions(expr_fn) if merge else expr_fn
         self._compiled_cache[name] = fn
         return fn
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import functools
 import hashlib
 import os
 import shutil
@@ -26,7 +27,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["MAP_THREADS", "map_threads", "map_points", "thread_limit", "BoundedCache", "evaluate_dense", "evaluate_blocks", "compile_functions", "compile_c",
+__all__ = ["MAP_THREADS", "map_threads", "map_points", "thread_limit", "BoundedCache", "evaluate_dense", "evaluate_blocks", "compile_functions", "merge_subexpressions", "compile_c",
            "build_library", "keyed_library", "cache_dir", "compiler", "jit_enabled", "run_solver"]
 
 
@@ -326,8 +327,9 @@ def evaluate_blocks(mapped: Callable[[int], ca.Function], arrays: list[NDArray[n
     return out
 
 
+@functools.lru_cache(maxsize=1)
 def _cpu_signature() -> str:
-    """The machine and its CPU's feature flags: code built with -march=native runs only there."""
+    """The machine and its CPU's feature flags: code built with -march=native runs only there (read once)."""
     import platform
 
     flags = ""
@@ -511,19 +513,42 @@ def _load(library: Callable[[], Path | None], name: str, loader: Callable[[Path]
     return None
 
 
+def merge_subexpressions(fn: ca.Function) -> ca.Function:
+    """``fn`` with the common subexpressions of all its outputs computed once (``casadi.cse``).
+
+    The same inputs, outputs and names; each output is the same sequence of IEEE
+    operations (merging equal subexpressions changes no value).
+
+    Parameters
+    ----------
+    fn : casadi.Function
+        An SX Function.
+
+    Returns
+    -------
+    casadi.Function
+        The merged Function.
+    """
+    args = [ca.SX.sym(fn.name_in(i), fn.sparsity_in(i)) for i in range(fn.n_in())]
+    return ca.Function(fn.name(), args, ca.cse(fn.call(args)), fn.name_in(), fn.name_out())
+
+
 def compile_functions(
-    functions: list[ca.Function], name: str, flags: tuple[str, ...] = ("-O3", "-march=native")
+    functions: list[ca.Function], name: str, flags: tuple[str, ...] = ("-O3", "-march=native"), *,
+    merge: bool = False,
 ) -> list[ca.Function]:
     """Generate C code for ``functions``, compile it with gcc into one library, load it.
 
-    The library is cached on disk (:func:`cache_dir`), keyed by the SHA-256 of the C
-    source, the compiler, the flags, CasADi's version and the CPU (``-march=native``). It
-    heals itself (see :func:`_library`): each library is compiled under a temporary name
-    and renamed into place with a sidecar holding the source's key and the library's own
-    SHA-256, which is checked before every ``dlopen``, so a damaged file is rebuilt and
-    never loaded. Without a C compiler, if compiling or loading fails, or if the cache
-    is unusable, the functions are returned as they are (CasADi's virtual machine: the
-    same numbers, slower) with one warning per process.
+    The library is cached on disk (:func:`cache_dir`), keyed by the SHA-256 of the
+    functions' serialisation (which determines their C: on a miss the source is generated
+    from the deserialised functions), the compiler, the flags, CasADi's version and the CPU
+    (``-march=native``): a process that finds the library generates no C. It heals itself
+    (see :func:`_library`): each library is compiled under a temporary name and renamed
+    into place with a sidecar holding the key and the library's own SHA-256, which is
+    checked before every ``dlopen``, so a damaged file is rebuilt and never loaded.
+    Without a C compiler, if compiling or loading fails, or if the cache is unusable, the
+    functions are returned uncompiled (CasADi's virtual machine: the same numbers,
+    slower) with one warning per process.
 
     Parameters
     ----------
@@ -533,23 +558,34 @@ def compile_functions(
         A readable prefix of the library's file name.
     flags : tuple of str, optional
         Compiler flags.
+    merge : bool, optional
+        Compile (or return) each function with its outputs' common subexpressions merged
+        (:func:`merge_subexpressions`); only on a miss is the merging done.
 
     Returns
     -------
     list of casadi.Function
         The compiled functions (``casadi.external``), in the order given.
     """
+    def final(fns: list[ca.Function]) -> list[ca.Function]:
+        return [merge_subexpressions(f) for f in fns] if merge else list(fns)
+
     cc = compiler()
     if cc is None:
         _warn_once("compiler", "no C compiler found; using the CasADi virtual machine (slower)")
-        return list(functions)
-    gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
-    for f in functions:
-        gen.add(f)
-    source = gen.dump()
-    loaded = _load(lambda: _library(source, name, cc, flags, ca.__version__), name,
-                   lambda lib: [ca.external(f.name(), str(lib)) for f in functions])
-    return list(functions) if loaded is None else loaded
+        return final(functions)
+    texts = [f.serialize() for f in functions]
+
+    def source() -> str:
+        gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        for f in final([ca.Function.deserialize(t) for t in texts]):
+            gen.add(f)
+        return gen.dump()
+
+    key = "\0".join(["compile_functions", "merged" if merge else "as given", *texts])
+    loaded = keyed_library(key, source, name, lambda lib: [ca.external(f.name(), str(lib)) for f in functions],
+                           flags)
+    return final(functions) if loaded is None else loaded
 
 
 def compile_c(source: str, name: str, flags: tuple[str, ...] = ("-O2", "-ffp-contract=off")) -> ctypes.CDLL | None:

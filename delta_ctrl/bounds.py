@@ -65,6 +65,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, ClassVar
 
 import casadi as ca
@@ -1055,6 +1056,7 @@ class BoundsEngine:
         self._nlps: dict[str, tuple[ca.Function, dict[str, Any]]] = {}
         self._solvers: dict[tuple[str, int], ca.Function] = {}
         self._oracles: dict[str, ca.Function] = {}
+        self._libraries: dict[str, Path] = {}
         self._memo: dict[tuple[Any, ...], Bound] = {}
         self._d_fun: ca.Function | None = None
         self._d_mapped: dict[int, ca.Function] = {}
@@ -1355,7 +1357,13 @@ class BoundsEngine:
                 nlp, obj = built if built is not None else self._build_objective(bound)
                 oracle = self._oracles[family] = _oracle(bound, nlp, obj)
             name = f"refine_{family}"
-            solver = _compiled_solver(oracle, name) if self.compiled_refinement else None
+            solver = None
+            if self.compiled_refinement:
+                lib = self._libraries.get(family)
+                if lib is not None:  # verified and loaded for another lane: the same library
+                    solver = ca.nlpsol(name, "ipopt", str(lib), _IPOPT)
+                elif (found := _compiled_solver(oracle, name)) is not None:
+                    solver, self._libraries[family] = found
             if solver is None:
                 solver = ca.nlpsol(name, "ipopt", _merged_oracle(oracle), _IPOPT)
             self._solvers[(family, lane)] = solver
@@ -1655,9 +1663,9 @@ _NLP_CODE = ("_merged_oracle; nlpsol ipopt; C of the oracle and of every get_fun
              "CodeGenerator with_header=False")
 
 
-def _compiled_solver(oracle: ca.Function, name: str) -> ca.Function | None:
+def _compiled_solver(oracle: ca.Function, name: str) -> tuple[ca.Function, Path] | None:
     """An IPOPT solver of ``oracle`` on C code generated for it (objective, constraints and their exact
-    derivatives), or None when it cannot be compiled or loaded.
+    derivatives) and its library, or None when it cannot be compiled or loaded.
 
     The library is cached on disk (:func:`~delta_ctrl.numeric.keyed_library`) under the
     SHA-256 of the oracle's serialisation, the IPOPT options and :data:`_NLP_CODE` (with
@@ -1681,8 +1689,8 @@ def _compiled_solver(oracle: ca.Function, name: str) -> ca.Function | None:
         return gen.dump()
 
     key = "\0".join([text, repr(sorted(_IPOPT.items())), _NLP_CODE])
-    return keyed_library(key, source, f"delta_ctrl_{name}", lambda lib: ca.nlpsol(name, "ipopt", str(lib), _IPOPT),
-                         ("-O0",))
+    return keyed_library(key, source, f"delta_ctrl_{name}",
+                         lambda lib: (ca.nlpsol(name, "ipopt", str(lib), _IPOPT), lib), ("-O0",))
 
 
 def _top(vals: NDArray[np.float64], k: int) -> NDArray[np.float64]:

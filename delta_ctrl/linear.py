@@ -1253,7 +1253,7 @@ class OperatingPoint:
 
 def analyse_point(model: DeltaModel, plant: PlantSpec, gains: LinearGains, point: OperatingPoint,
                   dt: float, *, limits: bool = True, margins: bool = True,
-                  omega: NDArray[np.float64] | None = None) -> PointResult:
+                  omega: NDArray[np.float64] | None = None, known: dict[Any, PointResult] | None = None) -> PointResult:
     """Poles, damping, spectral radius and margins at one point (and T_max, delay_max if ``limits``).
 
     Parameters
@@ -1274,14 +1274,28 @@ def analyse_point(model: DeltaModel, plant: PlantSpec, gains: LinearGains, point
         Compute the joint loops' margins (else only poles, damping and spectral radius).
     omega : ndarray, optional
         Frequencies of the margins.
+    known : dict, optional
+        Results of earlier calls by their inputs (:func:`_point_key`: the model's parameters,
+        the plant, the linear gains, the period and frequencies, the point's name, kind,
+        configuration, velocity and acceleration, and what is computed): the result is
+        taken from it when every input is equal (it is a function of them alone), else
+        computed and added. Analyses of two cases of one robot share their home, corners
+        and beta2's argmax (a bound of the workspace alone) this way.
 
     Returns
     -------
     PointResult
         The point's poles, least damping, spectral radius, joint margins and (with ``limits``) T_max, delay_max.
     """
+    w = frequency_grid(dt) if omega is None else np.asarray(omega, dtype=float)
+    key = _point_key(model, plant, gains, point, dt, limits, margins, w) if known is not None else None
+    if known is not None and key in known:
+        return known[key]
     with single_blas_thread():
-        return _analyse_point(model, plant, gains, point, dt, limits, margins, omega)
+        result = _analyse_point(model, plant, gains, point, dt, limits, margins, omega)
+    if known is not None:
+        known[key] = result
+    return result
 
 
 def _analyse_point(model: DeltaModel, plant: PlantSpec, gains: LinearGains, point: OperatingPoint,
@@ -1715,12 +1729,10 @@ def analyse(
     trajectory_margins : bool
         Also the margins along the motion (about 0.15 s a point on a busy 2-core machine).
     known : dict, optional
-        Point results of earlier analyses, taken where every input of :func:`analyse_point`
-        is equal (:func:`_point_key`: the model's parameters, the plant, the linear gains,
-        the period and frequencies, the point's name, kind, configuration, velocity and
-        acceleration, and what is computed); this analysis adds its own. The report passes
-        one dict to both cases, whose home and corners (and beta2's argmax, a bound of the
-        workspace alone) are the same loops: each is analysed once.
+        Point results of earlier analyses, taken where every input is equal
+        (:func:`analyse_point`'s ``known``); this analysis adds its own. The report passes
+        one dict to both cases, whose home and corners (and beta2's argmax) are the same
+        loops: each is analysed once.
 
     Returns
     -------
@@ -1738,16 +1750,10 @@ def analyse(
     pts = operating_points(model, kinds, trajectory=trajectory, workspace=workspace, bounds=bounds, samples=samples,
                            trajectory_points=trajectory_points)
     omega = frequency_grid(dt)
-    memo = known if known is not None else {}
-
-    def point(p: OperatingPoint, limits: bool, margins: bool) -> PointResult:
-        key = _point_key(model, plant, lin, p, dt, limits, margins, omega)
-        if key not in memo:
-            memo[key] = analyse_point(model, plant, lin, p, dt, limits=limits, margins=margins, omega=omega)
-        return memo[key]
-
-    named = tuple(point(p, True, True) for p in pts if p.kind != "trajectory")
-    along = tuple(point(p, False, trajectory_margins) for p in pts if p.kind == "trajectory")
+    named = tuple(analyse_point(model, plant, lin, p, dt, omega=omega, known=known) for p in pts
+                  if p.kind != "trajectory")
+    along = tuple(analyse_point(model, plant, lin, p, dt, limits=False, margins=trajectory_margins, omega=omega,
+                                known=known) for p in pts if p.kind == "trajectory")
     return LinearAnalysis(case, plant.name, spec, gains_source, lin, SensorChain.from_plant(plant), dt, named, along,
                           seconds=time.perf_counter() - t0)
 

@@ -390,6 +390,10 @@ class TuningProblem:
         same simulator, motion, hold, gains, law and encoder offsets:
         :meth:`~delta_ctrl.compare.Comparison.runs_for`), e.g. the paper's gains in a report
         that has run the comparison already.
+    known_points : dict, optional
+        Point results of :meth:`stability_check`, shared with other problems of the same
+        robot (:func:`~delta_ctrl.linear.analyse_point`'s ``known``: taken where every input
+        is equal, e.g. the home and corners of two cases checked at the same gains).
 
     Raises
     ------
@@ -406,7 +410,7 @@ class TuningProblem:
         certified: bool = False, search_ensemble: int = DEFAULT_SEARCH_ENSEMBLE,
         plants: Sequence[PlantSpec] | None = None, seed: int = 0, lead_in: float | None = None,
         verify_ensemble: int = 16, stability: StabilityRequirement | None = StabilityRequirement(),
-        known: Comparison | None = None,
+        known: Comparison | None = None, known_points: dict[Any, Any] | None = None,
     ) -> None:
         self.model, self.plant, self.motion, self.spec = model, plant, motion, spec
         self.base = base or Gains.paper()
@@ -434,6 +438,7 @@ class TuningProblem:
         self.evaluations = 0
         self.stability = stability
         self.known = known
+        self.known_points = known_points
         self._screen: LoopScreen | None = None
         self._points: list[Any] | None = None
 
@@ -799,7 +804,7 @@ class TuningProblem:
         rho, two, pm, where = 0.0, math.inf, math.inf, ""
         for plant in self.plants:
             for pt in points:
-                r = analyse_point(self.model, plant, lin, pt, self.sim.dt, limits=False)
+                r = analyse_point(self.model, plant, lin, pt, self.sim.dt, limits=False, known=self.known_points)
                 rho = max(rho, r.spectral_radius)
                 for m in r.margins:
                     two = min(two, m.gain_margin, 1.0 / m.gain_margin_lower if m.gain_margin_lower > 0 else math.inf)
@@ -1317,7 +1322,8 @@ def verified_tuned(study: Any, case: int) -> tuple[TuningProblem, dict[str, Eval
         traj = cs.trajectories["paper"]
         problem = TuningProblem(study.model, study.plant, traj, ControllerSpec("npd-smc", "sign"),
                                 certificate=(values, np.asarray(traj.qd), np.asarray(traj.qdd)),
-                                search_ensemble=4, verify_ensemble=study.settings.ensemble, known=cs.comparison)
+                                search_ensemble=4, verify_ensemble=study.settings.ensemble, known=cs.comparison,
+                                known_points=study.results.setdefault("tuning.stability_points", {}))
         shipped = shipped_tuned_gains(case)
         rows = table_rows(problem, {label: (g, problem.spec.boundary_layer) for label, g in shipped.items()},
                           keep_runs=True)

@@ -192,3 +192,19 @@ def assert_meets_requirement(d: dict, req: L.StabilityRequirement = L.StabilityR
 @pytest.mark.parametrize("case, label", [(c, lab) for c, files in SHIPPED_TUNED.items() for lab in files])
 def test_shipped_tuned_gains_meet_the_requirement(capsys: pytest.CaptureFixture[str], case: int, label: str) -> None:
     assert_meets_requirement(_linear_json(capsys, case, CONFIGS / SHIPPED_TUNED[case][label]))
+
+
+def test_stability_checks_sharing_points_equal_checks_on_their_own(model: DeltaModel, lab_case2: TuningProblem) -> None:
+    """Two cases' checks of the same gains with one ``known_points`` dict (as the report's tuning section): the
+    second takes the points the cases share (home, 4 corners, beta2's argmax) and gives what it gives alone."""
+    known: dict = {}
+    one = TuningProblem(model, load_plant("lab"), case_trajectory(1, model=model), ControllerSpec("npd-smc"),
+                        known_points=known)
+    two = TuningProblem(model, load_plant("lab"), case_trajectory(2, model=model), ControllerSpec("npd-smc"),
+                        known_points=known)
+    g = Gains.paper()
+    one.stability_check(g)
+    n1 = len(known)
+    shared = two.stability_check(g)
+    assert n1 == len(one.screen_points()) and len(known) == n1 + len(two.screen_points()) - 6
+    assert shared == lab_case2.stability_check(g)  # every figure, tolerance 0

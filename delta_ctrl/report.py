@@ -358,9 +358,10 @@ def build_report(
         (default: now).
     processes : int, optional
         Processes that compute the report: 2 (default where the machine has two cores): a
-        second process, spawned at the start, computes case 2 while this one computes case 1,
-        and the two share the sections and their figures (one thread each); 1 computes
-        everything here, one after the other. The report is the same.
+        second process, started at the start (forked, or spawned where other threads run),
+        computes case 2 while this one computes case 1, and the two share the sections and
+        their figures (one thread each); 1 computes everything here, one after the other.
+        The report is the same.
 
     Returns
     -------
@@ -389,6 +390,11 @@ def build_report(
             study = DesignStudy.compute(robot, gains, plant, mismatch=mismatch, settings=settings, progress=progress,
                                         cases=CASES if partner is None else CASES[:1])
             timings = study.timings  # the report's stages follow the study's
+            if partner is not None and partner.forked:  # the modules loaded before the fork come first
+                stages = dict(timings)
+                timings.clear()
+                timings[_PRELOAD_STAGE] = partner.preload_seconds
+                timings.update(stages)
             if partner is not None:
                 study = partner.complete(study, progress)
             inputs = {role: (str(p), sha256_file(p)) for role, p in study.inputs().items()}
@@ -536,7 +542,7 @@ def _build_sections(todo: list[ReportSection], study: DesignStudy, timings: dict
 
 
 class _Partner:
-    """The second process of :func:`build_report`, started (spawned) at the start of the run.
+    """The second process of :func:`build_report`, started (forked or spawned) at the start of the run.
 
     It loads the same inputs and computes the cases ``cases`` (the second) while this process
     computes the first; each process then sends the other the cases it computed, so that both
@@ -544,9 +550,14 @@ class _Partner:
     process builds its models, bounds engine and simulators with one thread
     (:func:`~delta_ctrl.numeric.thread_limit`): the other core is the other process's, and
     with two threads each they waited on each other (the whole report 29.8 s against 25.8 s
-    with one, when measured). Spawned, not forked: it shares no state (threads, locks, open solvers) with this process, which by
-    then runs CasADi's and the refinement's threads. Every case and section is computed the
-    same way in either process (the tests and the report's text hold the numbers the same).
+    with one, when measured). It is started before any computation: forked when this process
+    runs no other thread (the CLI), after :func:`_preload` has loaded the modules both use, so
+    that it starts with them loaded (about 3 s of CPU a report spent loading them twice);
+    spawned otherwise (e.g. under a test runner or a notebook with threads of its own), so
+    that it never inherits a lock another thread holds. Either way it shares no solver or
+    thread with this process, which starts CasADi's and the refinement's threads only later.
+    Every case and section is computed the same way in either process (the tests and the
+    report's text hold the numbers the same).
     A case or a section the partner could not compute or send is computed here, so that
     errors are raised here as before.
     """
@@ -555,7 +566,15 @@ class _Partner:
                  show: bool, started: float) -> None:
         import multiprocessing  # noqa: PLC0415
 
-        ctx = multiprocessing.get_context("spawn")
+        # forked where nothing but this thread runs (the CLI at this point), after loading the
+        # modules both use: the partner starts with them loaded instead of loading them again
+        self.forked = _start_method() == "fork"
+        t0 = time.perf_counter()
+        if self.forked:
+            _preload(todo)
+        self.preload_seconds = time.perf_counter() - t0 if self.forked else 0.0
+        """Time spent here loading :func:`_preload`'s modules before the fork [s] (0 when spawned)."""
+        ctx = multiprocessing.get_context("fork" if self.forked else "spawn")
         self.cases = tuple(cases)
         self.counter = ctx.Value("i", 0)
         self.timings: dict[str, float] = {}
@@ -567,7 +586,8 @@ class _Partner:
         self._finished = False
         self._conn, child = ctx.Pipe()
         self._process = ctx.Process(target=_partner_main, args=(child, self.counter, inputs, self.cases, todo,
-                                                                 show, started), daemon=True)
+                                                                 show, started, self._conn if self.forked else None),
+                                    daemon=True)
         self._process.start()
         child.close()
 
@@ -681,12 +701,42 @@ class _Partner:
             self._process.join()
 
 
+def _start_method() -> str:
+    """How :class:`_Partner` starts: ``"fork"`` where the platform forks and no other thread of
+    this process runs (none can hold a lock the child would inherit), else ``"spawn"``."""
+    import multiprocessing  # noqa: PLC0415
+    import threading  # noqa: PLC0415
+
+    return "fork" if "fork" in multiprocessing.get_all_start_methods() and threading.active_count() == 1 else "spawn"
+
+
+def _preload(todo: list[ReportSection]) -> None:
+    """Load the modules both processes of a report use, before the second is forked from this one.
+
+    The section builders' modules and what they load when they run: python-control (with
+    scipy.signal, about 0.5-1 s), matplotlib through :mod:`delta_ctrl.plotting` (about
+    0.5 s), pypdf (which places the PDF's figures). This process would load each later;
+    loaded before the fork, the partner does not load them a second time.
+    """
+    names = [spec.builder.partition(":")[0] for spec in todo if spec.builder]
+    for name in dict.fromkeys([*names, "control", "delta_ctrl.plotting", "matplotlib.backends.backend_svg",
+                               "threadpoolctl", "pypdf"]):
+        with contextlib.suppress(ImportError):  # an optional one (pypdf) missing: loaded where needed, as before
+            importlib.import_module(name)
+
+
 def _partner_main(conn: Any, counter: Any, inputs: dict[str, Any], cases: tuple[int, ...],
-                  todo: list[ReportSection], show: bool, started: float) -> None:
-    """The partner process (:class:`_Partner`): compute ``cases``, receive the others, build sections."""
+                  todo: list[ReportSection], show: bool, started: float, parents_end: Any = None) -> None:
+    """The partner process (:class:`_Partner`): compute ``cases``, receive the others, build sections.
+
+    Forked, it closes its copy of the first process's end of the pipe (``parents_end``), so that
+    it sees the end of the pipe when the first process is gone.
+    """
     import dataclasses  # noqa: PLC0415
     import pickle  # noqa: PLC0415
 
+    if parents_end is not None:
+        parents_end.close()
     t0 = time.perf_counter()
     printer = terminal_progress(start=started) if show else None
     say = (lambda msg: printer("(second process) " + msg)) if printer is not None else (lambda msg: None)
@@ -1759,6 +1809,7 @@ def _render_with_table(report: DesignReport, note: str = "") -> str:
 
 #: The stage of waiting for the second process to draw the PDF's figures.
 _WAIT_FIGURES = "waiting for the second process (figures of the PDF)"
+_PRELOAD_STAGE = "modules both processes use (loaded before the second is forked)"
 
 
 def _timed(pv: Provenance | None, stage: str, fn: Callable[[], Any], besides: tuple[str, ...] = ()) -> Any:

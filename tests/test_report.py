@@ -410,3 +410,46 @@ def test_sections_sharing_a_result_are_claimed_together() -> None:
     anchors = [[todo[i].anchor for i in u] for u in units]
     assert ["summary", "tuning"] in anchors
     assert all(len(u) == 1 for u in anchors if u != ["summary", "tuning"])
+
+
+def test_the_partner_is_forked_only_where_no_other_thread_runs() -> None:
+    """A thread of this process could hold a lock a forked child inherits: then the partner is spawned."""
+    import threading
+
+    from delta_ctrl.report import _start_method
+
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait, daemon=True)
+    other.start()
+    try:
+        assert _start_method() == "spawn"
+    finally:
+        stop.set()
+        other.join()
+    if threading.active_count() == 1:  # (another test may have left a thread of its own)
+        assert _start_method() == "fork"
+
+
+def test_a_spawned_partner_builds_the_same_sections_as_one_process(tmp_path: Path) -> None:
+    """With another thread running, the partner is spawned (it loads every module itself): the sections it
+    shares change no number against one process (visible text, times aside)."""
+    import threading
+
+    from delta_ctrl.report import build_report
+
+    picked = [s for s in SECTIONS if s.anchor in ("certificate", "comparison", "synthesis", "provenance")]
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait, daemon=True)
+    other.start()
+    try:
+        two = build_report(settings=ReportSettings.quick_settings(), sections=picked, processes=2)
+    finally:
+        stop.set()
+        other.join()
+    one = build_report(settings=ReportSettings.quick_settings(), sections=picked, processes=1)
+    for name, rep in (("two", two), ("one", one)):
+        write_report(rep, tmp_path / name, ("html",))
+    assert "second process: start-up" in " ".join(two.provenance.elsewhere)  # the partner ran
+    a, b = (_visible_text_without_timings((tmp_path / n / "report.html").read_text(encoding="utf-8"))
+            for n in ("two", "one"))
+    assert len(a) > 100 and a == b

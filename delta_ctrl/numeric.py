@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import functools
 import hashlib
 import os
 import shutil
@@ -26,8 +27,8 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["MAP_THREADS", "map_threads", "map_points", "thread_limit", "BoundedCache", "evaluate_dense", "evaluate_blocks", "compile_functions", "compile_c",
-           "build_library", "cache_dir", "compiler", "jit_enabled", "run_solver"]
+__all__ = ["MAP_THREADS", "map_threads", "map_points", "thread_limit", "BoundedCache", "evaluate_dense", "evaluate_blocks", "compile_functions", "merge_subexpressions", "compile_c",
+           "build_library", "keyed_library", "cache_dir", "compiler", "jit_enabled", "run_solver"]
 
 
 #: Threads of the mapped (batched) CasADi evaluations: the target machine's two cores,
@@ -326,8 +327,9 @@ def evaluate_blocks(mapped: Callable[[int], ca.Function], arrays: list[NDArray[n
     return out
 
 
+@functools.lru_cache(maxsize=1)
 def _cpu_signature() -> str:
-    """The machine and its CPU's feature flags: code built with -march=native runs only there."""
+    """The machine and its CPU's feature flags: code built with -march=native runs only there (read once)."""
     import platform
 
     flags = ""
@@ -462,12 +464,23 @@ def _library(source: str, name: str, cc: str, flags: tuple[str, ...], salt: str 
     around the cache (an unusable folder, a full disk), gives None and one warning per
     process.
     """
-    source_key = hashlib.sha256("\0".join([source, cc, *flags, salt, _cpu_signature()]).encode()).hexdigest()
+    return _library_by_key(_library_key(source, cc, flags, salt), lambda: source, name, cc, flags)
+
+
+def _library_key(text: str, cc: str, flags: tuple[str, ...], salt: str) -> str:
+    """The SHA-256 that names a library: of ``text`` (its source, or what determines it), compiler, flags,
+    ``salt`` and the CPU."""
+    return hashlib.sha256("\0".join([text, cc, *flags, salt, _cpu_signature()]).encode()).hexdigest()
+
+
+def _library_by_key(source_key: str, source: Callable[[], str], name: str, cc: str,
+                    flags: tuple[str, ...]) -> Path | None:
+    """:func:`_library` of the library named by ``source_key``; ``source()`` is generated only to build it."""
     try:
         lib = cache_dir() / f"{name}_{source_key[:20]}.so"
         if _verified(lib, source_key):
             return lib
-        why = _build(cc, flags, source, source_key, lib, name)
+        why = _build(cc, flags, source(), source_key, lib, name)
         if why is not None:
             _warn_once("compile", f"compiling {name} failed ({why}); using the slower fallback")
             return None
@@ -481,10 +494,10 @@ def _library(source: str, name: str, cc: str, flags: tuple[str, ...], salt: str 
         return None
 
 
-def _load(source: str, name: str, cc: str, flags: tuple[str, ...], salt: str, loader: Callable[[Path], T]) -> T | None:
-    """``loader(lib)`` on the verified library; a library that does not load is rebuilt once; None on failure."""
+def _load(library: Callable[[], Path | None], name: str, loader: Callable[[Path], T]) -> T | None:
+    """``loader(lib)`` on the verified ``library()``; a library that does not load is rebuilt once; None on failure."""
     for attempt in range(2):
-        lib = _library(source, name, cc, flags, salt)
+        lib = library()
         if lib is None:
             return None
         try:
@@ -500,19 +513,42 @@ def _load(source: str, name: str, cc: str, flags: tuple[str, ...], salt: str, lo
     return None
 
 
+def merge_subexpressions(fn: ca.Function) -> ca.Function:
+    """``fn`` with the common subexpressions of all its outputs computed once (``casadi.cse``).
+
+    The same inputs, outputs and names; each output is the same sequence of IEEE
+    operations (merging equal subexpressions changes no value).
+
+    Parameters
+    ----------
+    fn : casadi.Function
+        An SX Function.
+
+    Returns
+    -------
+    casadi.Function
+        The merged Function.
+    """
+    args = [ca.SX.sym(fn.name_in(i), fn.sparsity_in(i)) for i in range(fn.n_in())]
+    return ca.Function(fn.name(), args, ca.cse(fn.call(args)), fn.name_in(), fn.name_out())
+
+
 def compile_functions(
-    functions: list[ca.Function], name: str, flags: tuple[str, ...] = ("-O3", "-march=native")
+    functions: list[ca.Function], name: str, flags: tuple[str, ...] = ("-O3", "-march=native"), *,
+    merge: bool = False,
 ) -> list[ca.Function]:
     """Generate C code for ``functions``, compile it with gcc into one library, load it.
 
-    The library is cached on disk (:func:`cache_dir`), keyed by the SHA-256 of the C
-    source, the compiler, the flags, CasADi's version and the CPU (``-march=native``). It
-    heals itself (see :func:`_library`): each library is compiled under a temporary name
-    and renamed into place with a sidecar holding the source's key and the library's own
-    SHA-256, which is checked before every ``dlopen``, so a damaged file is rebuilt and
-    never loaded. Without a C compiler, if compiling or loading fails, or if the cache
-    is unusable, the functions are returned as they are (CasADi's virtual machine: the
-    same numbers, slower) with one warning per process.
+    The library is cached on disk (:func:`cache_dir`), keyed by the SHA-256 of the
+    functions' serialisation (which determines their C: on a miss the source is generated
+    from the deserialised functions), the compiler, the flags, CasADi's version and the CPU
+    (``-march=native``): a process that finds the library generates no C. It heals itself
+    (see :func:`_library`): each library is compiled under a temporary name and renamed
+    into place with a sidecar holding the key and the library's own SHA-256, which is
+    checked before every ``dlopen``, so a damaged file is rebuilt and never loaded.
+    Without a C compiler, if compiling or loading fails, or if the cache is unusable, the
+    functions are returned uncompiled (CasADi's virtual machine: the same numbers,
+    slower) with one warning per process.
 
     Parameters
     ----------
@@ -522,22 +558,34 @@ def compile_functions(
         A readable prefix of the library's file name.
     flags : tuple of str, optional
         Compiler flags.
+    merge : bool, optional
+        Compile (or return) each function with its outputs' common subexpressions merged
+        (:func:`merge_subexpressions`); only on a miss is the merging done.
 
     Returns
     -------
     list of casadi.Function
         The compiled functions (``casadi.external``), in the order given.
     """
+    def final(fns: list[ca.Function]) -> list[ca.Function]:
+        return [merge_subexpressions(f) for f in fns] if merge else list(fns)
+
     cc = compiler()
     if cc is None:
         _warn_once("compiler", "no C compiler found; using the CasADi virtual machine (slower)")
-        return list(functions)
-    gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
-    for f in functions:
-        gen.add(f)
-    loaded = _load(gen.dump(), name, cc, flags, ca.__version__,
-                   lambda lib: [ca.external(f.name(), str(lib)) for f in functions])
-    return list(functions) if loaded is None else loaded
+        return final(functions)
+    texts = [f.serialize() for f in functions]
+
+    def source() -> str:
+        gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        for f in final([ca.Function.deserialize(t) for t in texts]):
+            gen.add(f)
+        return gen.dump()
+
+    key = "\0".join(["compile_functions", "merged" if merge else "as given", *texts])
+    loaded = keyed_library(key, source, name, lambda lib: [ca.external(f.name(), str(lib)) for f in functions],
+                           flags)
+    return final(functions) if loaded is None else loaded
 
 
 def compile_c(source: str, name: str, flags: tuple[str, ...] = ("-O2", "-ffp-contract=off")) -> ctypes.CDLL | None:
@@ -585,3 +633,41 @@ def build_library(source: str, name: str, flags: tuple[str, ...] = ("-O2",)) -> 
     if cc is None:
         return None
     return _library(source, name, cc, flags, ca.__version__)
+
+
+def keyed_library(key: str, source: Callable[[], str], name: str, loader: Callable[[Path], T],
+                  flags: tuple[str, ...] = ("-O2",)) -> T | None:
+    """``loader`` of a shared library cached on disk under ``key``, its C ``source()`` generated and compiled
+    only when the library is missing.
+
+    For sources that cost time to generate: ``key`` must determine the source (e.g. the
+    serialised CasADi Function it is generated from, with the generator's options);
+    CasADi's version, the compiler, the flags and the CPU are added to it here. The library
+    is verified as in :func:`compile_functions` (its own SHA-256 in the sidecar, checked
+    just before it is loaded; one that does not load is rebuilt once).
+
+    Parameters
+    ----------
+    key : str
+        What determines the source (any text; hashed with the rest).
+    source : callable
+        Returns the C translation unit; called only when the library must be built.
+    name : str
+        A readable prefix of the library's file name.
+    loader : callable
+        Loads the library from its path (e.g. ``casadi.external``); a ``RuntimeError`` or
+        ``OSError`` from it counts as a library that does not load.
+    flags : tuple of str, optional
+        Compiler flags.
+
+    Returns
+    -------
+    object or None
+        What ``loader`` returned; None when there is no C compiler, compiling or loading
+        fails, or the cache is unusable (with one warning).
+    """
+    cc = compiler()
+    if cc is None:
+        return None
+    source_key = _library_key(key, cc, flags, ca.__version__)
+    return _load(lambda: _library_by_key(source_key, source, name, cc, flags), name, loader)

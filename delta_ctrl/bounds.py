@@ -78,7 +78,7 @@ from .errors import ConfigError, WorkspaceError
 from .mismatch import Mismatch
 from .model import DeltaModel, _unstack
 from .params import lumped_masses
-from .numeric import build_keyed_libraries, compile_functions, keyed_library, merge_subexpressions, evaluate_blocks, evaluate_dense, map_points, map_threads, run_solver
+from .numeric import compile_functions, keyed_library, merge_subexpressions, evaluate_blocks, evaluate_dense, map_points, map_threads, run_solver
 from .tables import Cell, Column, Table, count_text
 from .workspace import SpeedBound, Workspace, sobol_chunks
 
@@ -1057,8 +1057,6 @@ class BoundsEngine:
         self._solvers: dict[tuple[str, int], ca.Function] = {}
         self._oracles: dict[str, ca.Function] = {}
         self._libraries: dict[str, Path] = {}
-        self._requests: dict[str, tuple[str, Callable[[], str], str, tuple[str, ...]]] = {}
-        self._built: dict[str, tuple[RefinementNLP, ca.SX]] = {}
         self._memo: dict[tuple[Any, ...], Bound] = {}
         self._d_fun: ca.Function | None = None
         self._d_mapped: dict[int, ca.Function] = {}
@@ -1331,7 +1329,8 @@ class BoundsEngine:
         if cached is not None:
             return cached
         bound = sampled_bound(name)
-        nlp, obj = self._built.pop(name, None) or self._build_objective(bound)
+        nlp = RefinementNLP(self)
+        obj = bound.objective(self, nlp)
         solver = self._family_solver(bound, 0, (nlp, obj))
         sizes = {k: int(v.numel()) for k, v in nlp.blocks.items()}
         meta = {"sizes": sizes, "lbx": nlp.lbx, "ubx": nlp.ubx, "lbg": nlp.lbg, "ubg": nlp.ubg,
@@ -1353,50 +1352,22 @@ class BoundsEngine:
         family = bound.nlp_family or bound.name
         solver = self._solvers.get((family, lane))
         if solver is None:
-            oracle = self._oracle_of(bound, built)
+            oracle = self._oracles.get(family)
+            if oracle is None:
+                nlp, obj = built if built is not None else self._build_objective(bound)
+                oracle = self._oracles[family] = _oracle(bound, nlp, obj)
             name = f"refine_{family}"
             solver = None
             if self.compiled_refinement:
                 lib = self._libraries.get(family)
                 if lib is not None:  # verified and loaded for another lane: the same library
                     solver = ca.nlpsol(name, "ipopt", str(lib), _IPOPT)
-                elif (found := _compiled_solver(self._library_request(bound), name)) is not None:
+                elif (found := _compiled_solver(oracle, name)) is not None:
                     solver, self._libraries[family] = found
             if solver is None:
                 solver = ca.nlpsol(name, "ipopt", _merged_oracle(oracle), _IPOPT)
             self._solvers[(family, lane)] = solver
         return solver
-
-    def _oracle_of(self, bound: SampledBound, built: tuple[RefinementNLP, ca.SX] | None = None) -> ca.Function:
-        """The oracle of ``bound``'s NLP family (:func:`_oracle`, built once per engine and family)."""
-        family = bound.nlp_family or bound.name
-        oracle = self._oracles.get(family)
-        if oracle is None:
-            nlp, obj = built if built is not None else self._build_objective(bound)
-            oracle = self._oracles[family] = _oracle(bound, nlp, obj)
-        return oracle
-
-    def _build_libraries(self, names: Sequence[str]) -> None:
-        """Compile the refinement libraries of bounds ``names`` missing from the cache side by side (the first
-        use of a configuration: :func:`~delta_ctrl.numeric.build_keyed_libraries`); nothing when they are there."""
-        requests = {}
-        for k in names:
-            bound = sampled_bound(k)
-            family = bound.nlp_family or k
-            if family not in requests and (family, 0) not in self._solvers:
-                if family not in self._oracles:  # built here, its NLP kept for _nlp
-                    self._built[k] = self._build_objective(bound)
-                    self._oracle_of(bound, self._built[k])
-                requests[family] = self._library_request(bound)
-        build_keyed_libraries(list(requests.values()))
-
-    def _library_request(self, bound: SampledBound) -> tuple[str, Callable[[], str], str, tuple[str, ...]]:
-        """:func:`_solver_library` of ``bound``'s NLP family (once per engine and family)."""
-        family = bound.nlp_family or bound.name
-        request = self._requests.get(family)
-        if request is None:
-            request = self._requests[family] = _solver_library(self._oracle_of(bound), f"refine_{family}")
-        return request
 
     def _build_objective(self, bound: SampledBound) -> tuple[RefinementNLP, ca.SX]:
         nlp = RefinementNLP(self)
@@ -1458,8 +1429,6 @@ class BoundsEngine:
         pools = [ThreadPoolExecutor(1, thread_name_prefix=f"refine{i}") for i in range(lanes)] if lanes > 1 else []
         load = [0.0] * lanes
         pending: dict[str, list[Any]] = {k: [] for k in starts}
-        if self.compiled_refinement:
-            self._build_libraries(order)
         try:
             lane_of: dict[str, int] = {}  # one lane per solver: the bounds of a family share theirs
             for k in order:
@@ -1694,11 +1663,9 @@ _NLP_CODE = ("_merged_oracle; nlpsol ipopt; C of the oracle and of every get_fun
              "CodeGenerator with_header=False")
 
 
-def _compiled_solver(request: tuple[str, Callable[[], str], str, tuple[str, ...]], name: str
-                     ) -> tuple[ca.Function, Path] | None:
-    """An IPOPT solver called ``name`` of an oracle on C code generated for it (objective, constraints and
-    their exact derivatives) and its library, or None when it cannot be compiled or loaded; ``request`` is
-    the oracle's :func:`_solver_library`.
+def _compiled_solver(oracle: ca.Function, name: str) -> tuple[ca.Function, Path] | None:
+    """An IPOPT solver of ``oracle`` on C code generated for it (objective, constraints and their exact
+    derivatives) and its library, or None when it cannot be compiled or loaded.
 
     The library is cached on disk (:func:`~delta_ctrl.numeric.keyed_library`) under the
     SHA-256 of the oracle's serialisation, the IPOPT options and :data:`_NLP_CODE` (with
@@ -1711,12 +1678,6 @@ def _compiled_solver(request: tuple[str, Callable[[], str], str, tuple[str, ...]
     (``-O0``): the functions are long straight-line code, which gcc optimises slowly for
     a small gain.
     """
-    key, source, lib_name, flags = request
-    return keyed_library(key, source, lib_name, lambda lib: (ca.nlpsol(name, "ipopt", str(lib), _IPOPT), lib), flags)
-
-
-def _solver_library(oracle: ca.Function, name: str) -> tuple[str, Callable[[], str], str, tuple[str, ...]]:
-    """The library of :func:`_compiled_solver`: its key, source, name and compiler flags."""
     text = oracle.serialize()
 
     def source() -> str:
@@ -1727,7 +1688,9 @@ def _solver_library(oracle: ca.Function, name: str) -> tuple[str, Callable[[], s
             gen.add(solver.get_function(fn))
         return gen.dump()
 
-    return "\0".join([text, repr(sorted(_IPOPT.items())), _NLP_CODE]), source, f"delta_ctrl_{name}", ("-O0",)
+    key = "\0".join([text, repr(sorted(_IPOPT.items())), _NLP_CODE])
+    return keyed_library(key, source, f"delta_ctrl_{name}",
+                         lambda lib: (ca.nlpsol(name, "ipopt", str(lib), _IPOPT), lib), ("-O0",))
 
 
 def _top(vals: NDArray[np.float64], k: int) -> NDArray[np.float64]:

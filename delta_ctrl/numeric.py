@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = ["MAP_THREADS", "map_threads", "map_points", "thread_limit", "BoundedCache", "evaluate_dense", "evaluate_blocks", "compile_functions", "merge_subexpressions", "compile_c",
-           "build_library", "keyed_library", "build_keyed_libraries", "cache_dir", "compiler", "jit_enabled", "run_solver"]
+           "build_library", "keyed_library", "cache_dir", "compiler", "jit_enabled", "run_solver"]
 
 
 #: Threads of the mapped (batched) CasADi evaluations: the target machine's two cores,
@@ -473,16 +473,11 @@ def _library_key(text: str, cc: str, flags: tuple[str, ...], salt: str) -> str:
     return hashlib.sha256("\0".join([text, cc, *flags, salt, _cpu_signature()]).encode()).hexdigest()
 
 
-def _library_path(name: str, source_key: str) -> Path:
-    """Where the library ``name`` of ``source_key`` is kept in :func:`cache_dir`."""
-    return cache_dir() / f"{name}_{source_key[:20]}.so"
-
-
 def _library_by_key(source_key: str, source: Callable[[], str], name: str, cc: str,
                     flags: tuple[str, ...]) -> Path | None:
     """:func:`_library` of the library named by ``source_key``; ``source()`` is generated only to build it."""
     try:
-        lib = _library_path(name, source_key)
+        lib = cache_dir() / f"{name}_{source_key[:20]}.so"
         if _verified(lib, source_key):
             return lib
         why = _build(cc, flags, source(), source_key, lib, name)
@@ -676,36 +671,3 @@ def keyed_library(key: str, source: Callable[[], str], name: str, loader: Callab
         return None
     source_key = _library_key(key, cc, flags, ca.__version__)
     return _load(lambda: _library_by_key(source_key, source, name, cc, flags), name, loader)
-
-
-def build_keyed_libraries(requests: list[tuple[str, Callable[[], str], str, tuple[str, ...]]]) -> None:
-    """Compile the libraries of several :func:`keyed_library` calls that are not in the cache yet, side by side.
-
-    For the first use of a configuration: each missing library's source is generated in
-    turn (on this thread), then the compilers run in parallel (:func:`map_threads` at a
-    time). A library whose file and sidecar exist is left to :func:`keyed_library`, which
-    verifies it (and rebuilds it if damaged), so that a warm cache costs no checksum
-    here; a failure here is left to it too (it compiles again and warns).
-
-    Parameters
-    ----------
-    requests : list of (key, source, name, flags)
-        The arguments of the :func:`keyed_library` calls that follow.
-    """
-    cc = compiler()
-    if cc is None:
-        return
-    todo = []
-    try:
-        for key, source, name, flags in requests:
-            source_key = _library_key(key, cc, flags, ca.__version__)
-            lib = _library_path(name, source_key)
-            if not (lib.exists() and _sidecar(lib).exists()):
-                todo.append((cc, flags, source(), source_key, lib, name))
-    except OSError:
-        return  # an unusable cache: keyed_library says so
-    if len(todo) > 1:
-        from concurrent.futures import ThreadPoolExecutor  # noqa: PLC0415 - only on a first use
-
-        with ThreadPoolExecutor(min(len(todo), map_threads()), thread_name_prefix="gcc") as pool:
-            list(pool.map(lambda job: _build(*job), todo))

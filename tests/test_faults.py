@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from delta_ctrl.fileio import MARKER, atomic_directory
-from delta_ctrl.numeric import build_keyed_libraries, compiler, keyed_library, run_solver
+from delta_ctrl.numeric import compiler, keyed_library, run_solver
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -293,32 +293,6 @@ def test_keyed_library_generates_its_source_only_when_missing(tmp_path: Path, mo
     assert keyed_library("one", lambda: source(42), "keyed", load) == 42 and generated == ["42", "42"]
     assert keyed_library("two", lambda: source(7), "keyed", load) == 7 and generated == ["42", "42", "7"]
     assert len(list(tmp_path.glob("keyed_*.so"))) == 2
-
-
-@pytest.mark.skipif(compiler() is None, reason="needs a C compiler")
-def test_keyed_libraries_built_side_by_side_are_found(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """build_keyed_libraries compiles the missing libraries of several requests (side by side), which
-    keyed_library then loads without generating them again; a library already there is not generated."""
-    import ctypes
-
-    monkeypatch.setenv("DELTA_CTRL_CACHE", str(tmp_path))
-    generated: list[int] = []
-
-    def source(value: int):  # noqa: ANN202 - a factory of sources
-        def text() -> str:
-            generated.append(value)
-            return f"int answer(void) {{ return {value}; }}\n"
-        return text
-
-    def load(lib: Path) -> int:
-        return ctypes.CDLL(str(lib)).answer()
-
-    assert keyed_library("three", source(3), "side", load) == 3 and generated == [3]
-    build_keyed_libraries([(f"k{v}", source(v), "side", ("-O0",)) for v in (1, 2)]
-                          + [("three", source(3), "side", ("-O2",))])
-    assert generated == [3, 1, 2]  # "three" with -O2 is keyed_library's own library: there already
-    assert [keyed_library(f"k{v}", source(v), "side", load, ("-O0",)) for v in (1, 2)] == [1, 2]
-    assert generated == [3, 1, 2] and len(list(tmp_path.glob("side_*.so"))) == 3
 
 
 @pytest.mark.parametrize("where", ["/dev/null", "afile", "/proc/delta_ctrl_cache", ""])

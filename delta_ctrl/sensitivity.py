@@ -32,13 +32,15 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from .compare import PAPER_TABLES, Comparison, default_lead_in
 from .controllers import CONTROL_LAWS, DEFAULT_BOUNDARY_LAYER, LAW_TITLES, SWITCHES, ControllerSpec
 from .errors import ConfigError
 from .gains import Gains
 from .model import DeltaModel
 from .plant import PlantSpec, load_plant
-from .simulate import Reference, Simulator
+from .simulate import Reference, SimResult, Simulator
 from .tables import Cell, Column, Table
 
 __all__ = ["HOLDS", "READINGS", "DEFAULT_SENSITIVITY_ENSEMBLE", "reading_gains", "Reading", "Sensitivity",
@@ -328,17 +330,18 @@ def sensitivity(
         g, phi_factor = reading_gains(gains, law, rd, ratio)
         controllers.append((g, ControllerSpec(law, sw, boundary_layer * phi_factor)))
     t0 = float(traj.t[0])
+    given: dict[float, list[Any]] = {}
+    for h in map(float, holds):
+        ref = Reference.from_trajectory(traj).with_lead_in(h)
+        given[h] = [known.runs_for(sim, ref, g, spec, n, seed) if known is not None else None for g, spec in controllers]
+    ran = _hold_runs(sim, traj, controllers, list(offsets), given)
     out: dict[Reading, Comparison] = {}
     for hold in holds:
-        ref = Reference.from_trajectory(traj).with_lead_in(float(hold))
-        given = [known.runs_for(sim, ref, g, spec, n, seed) if known is not None else None for g, spec in controllers]
-        todo = [c for c, got in zip(controllers, given) if got is None]
-        runs = sim.run_many(ref, [g for g, _ in todo for _ in offsets], [sp for _, sp in todo for _ in offsets],
-                            encoder_offsets=[o for _ in todo for o in offsets]) if todo else []
+        runs = ran[float(hold)]
         k = 0
         grouped: dict[tuple[str, str], dict[str, list[Any]]] = {}
         npd: dict[str, list[Any]] = {}
-        for (rd, sw, law), got in zip(combos, given):
+        for (rd, sw, law), got in zip(combos, given[float(hold)]):
             if got is None:
                 motion_runs = [r.after(t0) for r in runs[k:k + n]]
                 k += n
@@ -354,6 +357,59 @@ def sensitivity(
                 lead_in=float(hold), boundary_layer=boundary_layer, info={"reading": rd})
     default = Reading(default_lead_in(gains), "joint", "sign")
     return Sensitivity(case, spec_plant.name, out, default, n, info={"torque_limit": float(model.params.torque_limit)})
+
+
+def _hold_runs(sim: Simulator, traj: Any, controllers: list[tuple[Gains, ControllerSpec]], offsets: list[Any],
+               given: dict[float, list[Any]]) -> dict[float, list[SimResult]]:
+    """Per hold, the runs (controller-major, then offset) of the controllers ``given`` has no runs for.
+
+    Held longer is held, then held more: with no disturbance the reference of the hold is the
+    same sample at every step, so the loop state after a hold of h2 > h1 is the state after
+    h1 run on for the difference. Each (controller, offset) is then held once, hold after hold
+    in increasing order, from the end state of the previous one (:meth:`Simulator.run_many`'s
+    ``initial_states``: a run split in two is the unsplit run exactly), and its motion run from
+    each hold's state: the same numbers as the run of each hold from rest, without the holds'
+    common part computed again (8000 steps of hold per controller, not 10 500, for the holds
+    0, 0.5, 2 and 8 s). With a disturbance, or a hold shorter than two samples, each hold runs
+    from rest.
+    """
+    motion = Reference.from_trajectory(traj)
+    dt = motion.dt
+    steps = {h: int(round(h / dt)) for h in given}
+    order = sorted(given)
+    gaps = [b - a for a, b in zip([0] + [steps[h] for h in order], [steps[h] for h in order])]
+    if sim.plant.disturbance_amplitude > 0 or any(g == 1 for g in gaps):
+        out: dict[float, list[SimResult]] = {}
+        for h in given:
+            ref = motion.with_lead_in(h)
+            todo = [c for c, got in zip(controllers, given[h]) if got is None]
+            out[h] = sim.run_many(ref, [g for g, _ in todo for _ in offsets], [sp for _, sp in todo for _ in offsets],
+                                  encoder_offsets=[o for _ in todo for o in offsets]) if todo else []
+        return out
+    # the longest hold each controller still needs a state for (its runs after longer ones are given)
+    last = [max((h for h in order if given[h][c] is None), default=-1.0) for c in range(len(controllers))]
+    state: list[Any] = [None] * (len(controllers) * len(offsets))  # at rest
+    held, out = 0, {}
+    for h in order:
+        live = [c for c in range(len(controllers)) if last[c] >= h]
+        if steps[h] > held and live:
+            m = steps[h] - held
+            hold = Reference(motion.t[0] - dt * np.arange(m, 0, -1), np.tile(motion.q[0], (m, 1)), np.zeros((m, 3)),
+                             np.tile(motion.x[0], (m, 1)))
+            idx = [c * len(offsets) + j for c in live for j in range(len(offsets))]
+            runs = sim.run_many(hold, [controllers[c][0] for c in live for _ in offsets],
+                                [controllers[c][1] for c in live for _ in offsets],
+                                encoder_offsets=[o for _ in live for o in offsets], initial_states=[state[i] for i in idx])
+            for i, r in zip(idx, runs):
+                state[i] = r.end_state
+        held = steps[h]
+        todo = [c for c in range(len(controllers)) if given[h][c] is None]
+        out[h] = sim.run_many(motion, [controllers[c][0] for c in todo for _ in offsets],
+                              [controllers[c][1] for c in todo for _ in offsets],
+                              encoder_offsets=[o for _ in todo for o in offsets],
+                              initial_states=[state[c * len(offsets) + j] for c in todo for j in range(len(offsets))]
+                              ) if todo else []
+    return out
 
 
 def report_section(study: Any) -> list[Any]:

@@ -75,6 +75,31 @@ def test_sensitivity_taking_the_comparisons_runs_equals_running_them(model: Delt
                        for r in rs for law in CONTROL_LAWS for s in cmp.runs[law])
 
 
+def test_holds_run_one_after_the_other_equal_each_hold_run_from_rest(model: DeltaModel) -> None:
+    """The sensitivity holds each controller once, hold after hold (0.5 s, then 1.5 s more, ...), and runs the
+    motion from each hold's state: every motion sample equals the run of that hold from rest (tolerance 0)."""
+    from delta_ctrl.simulate import Reference, Simulator
+    from delta_ctrl.trajectory import case_trajectory
+
+    res = sensitivity(1, plant="lab", model=model, holds=(2.0, 0.0, 0.5), readings=("joint", "motor"),
+                      switches=("sat",), ensemble=2)
+    sim = Simulator(model, res.comparisons[Reading(0.0, "joint", "sat")].plant)
+    traj = case_trajectory(1, "paper", model=model)
+    offsets = list(sim.encoder_offsets(2, 0))
+    for rd in ("joint", "motor"):
+        for hold in (0.0, 0.5, 2.0):
+            got = res.comparisons[Reading(hold, rd, "sat")]
+            for law in CONTROL_LAWS:
+                g, f = reading_gains(Gains.paper(), law, rd, R)
+                ref = Reference.from_trajectory(traj).with_lead_in(hold)
+                alone = sim.run_many(ref, [g], [ControllerSpec(law, "sat", DEFAULT_BOUNDARY_LAYER * f)],
+                                     encoder_offsets=offsets)
+                for a, b in zip(got.runs[law], alone):
+                    b = b.after(float(traj.t[0]))
+                    for name in ("t", "q", "qd", "tau", "x", "tau_command"):
+                        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=(rd, hold, law, name))
+
+
 def test_compare_sensitivity_cli(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["compare", "--case", "2", "--plant", "nominal", "--sensitivity", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)

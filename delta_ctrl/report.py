@@ -730,11 +730,16 @@ def _partner_main(conn: Any, counter: Any, inputs: dict[str, Any], cases: tuple[
     """The partner process (:class:`_Partner`): compute ``cases``, receive the others, build sections.
 
     Forked, it closes its copy of the first process's end of the pipe (``parents_end``), so that
-    it sees the end of the pipe when the first process is gone.
+    it sees the end of the pipe when the first process is gone. It ignores SIGINT, and ends
+    quietly on an interrupt that reaches it anyway (a CasADi solve installs its own handler):
+    Ctrl-C, which the terminal sends to both processes, is the first process's to handle, which
+    ends this one (:meth:`_Partner.close`) and exits with status 130; no traceback from here.
     """
     import dataclasses  # noqa: PLC0415
     import pickle  # noqa: PLC0415
+    import signal  # noqa: PLC0415
 
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     if parents_end is not None:
         parents_end.close()
     t0 = time.perf_counter()
@@ -746,15 +751,11 @@ def _partner_main(conn: Any, counter: Any, inputs: dict[str, Any], cases: tuple[
             try:
                 study = DesignStudy.compute(progress=say, cases=cases, show_progress=False, **inputs)
             except Exception:  # noqa: BLE001 - computed again by the first process, which raises it
-                with contextlib.suppress(OSError):  # (unless it is gone)
-                    conn.send(({}, stages))
+                conn.send(({}, stages))
                 return
             stages.update(study.timings)
             conn.send((dict(study.cases), stages))
-            try:
-                theirs = conn.recv()
-            except (EOFError, OSError):
-                return
+            theirs = conn.recv()
             whole = dataclasses.replace(study, cases={c: study.cases[c] if c in study.cases else theirs[c]
                                                       for c in CASES}, timings={})
             done: dict[int, tuple[Section, list[str], float, float]] = {}
@@ -775,16 +776,15 @@ def _partner_main(conn: Any, counter: Any, inputs: dict[str, Any], cases: tuple[
             conn.send((done, {}))
             with contextlib.suppress(ConfigError):  # loaded meanwhile; without it no figures are asked for
                 _weasyprint_html()
-            try:
-                svgs = conn.recv()  # the PDF's figures, or the end (the report is written or dropped)
-            except (EOFError, OSError):
-                return
+            svgs = conn.recv()  # the PDF's figures, or the end (the report is written or dropped)
             t0 = time.perf_counter()
             try:
                 pages = figure_pages_pdf(svgs)
             except Exception:  # noqa: BLE001 - drawn by the first process instead
                 pages = None
             conn.send((pages, time.perf_counter() - t0))
+        except (EOFError, OSError, KeyboardInterrupt):  # the first process is gone, has closed the pipe, or
+            return  # is interrupted (Ctrl-C reaches a CasADi solve here despite SIG_IGN): nothing is awaited
         finally:
             conn.close()
 

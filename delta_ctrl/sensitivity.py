@@ -375,16 +375,22 @@ def _hold_runs(sim: Simulator, traj: Any, controllers: list[tuple[Gains, Control
     """
     motion = Reference.from_trajectory(traj)
     dt = motion.dt
+
+    def run(ref: Reference, cs: list[int], states: list[Any] | None = None) -> list[SimResult]:
+        """The runs of controllers ``cs`` (by index) on ``ref``, each with every offset, from ``states``."""
+        if not cs:
+            return []
+        return sim.run_many(ref, [controllers[c][0] for c in cs for _ in offsets],
+                            [controllers[c][1] for c in cs for _ in offsets],
+                            encoder_offsets=[o for _ in cs for o in offsets], initial_states=states)
+
     steps = {h: int(round(h / dt)) for h in given}
     order = sorted(given)
     gaps = [b - a for a, b in zip([0] + [steps[h] for h in order], [steps[h] for h in order])]
     if sim.plant.disturbance_amplitude > 0 or any(g == 1 for g in gaps):
         out: dict[float, list[SimResult]] = {}
         for h in given:
-            ref = motion.with_lead_in(h)
-            todo = [c for c, got in zip(controllers, given[h]) if got is None]
-            out[h] = sim.run_many(ref, [g for g, _ in todo for _ in offsets], [sp for _, sp in todo for _ in offsets],
-                                  encoder_offsets=[o for _ in todo for o in offsets]) if todo else []
+            out[h] = run(motion.with_lead_in(h), [c for c, got in enumerate(given[h]) if got is None])
         return out
     # the longest hold each controller still needs a state for (its runs after longer ones are given)
     last = [max((h for h in order if given[h][c] is None), default=-1.0) for c in range(len(controllers))]
@@ -397,18 +403,11 @@ def _hold_runs(sim: Simulator, traj: Any, controllers: list[tuple[Gains, Control
             hold = Reference(motion.t[0] - dt * np.arange(m, 0, -1), np.tile(motion.q[0], (m, 1)), np.zeros((m, 3)),
                              np.tile(motion.x[0], (m, 1)))
             idx = [c * len(offsets) + j for c in live for j in range(len(offsets))]
-            runs = sim.run_many(hold, [controllers[c][0] for c in live for _ in offsets],
-                                [controllers[c][1] for c in live for _ in offsets],
-                                encoder_offsets=[o for _ in live for o in offsets], initial_states=[state[i] for i in idx])
-            for i, r in zip(idx, runs):
+            for i, r in zip(idx, run(hold, live, [state[i] for i in idx])):
                 state[i] = r.end_state
         held = steps[h]
         todo = [c for c in range(len(controllers)) if given[h][c] is None]
-        out[h] = sim.run_many(motion, [controllers[c][0] for c in todo for _ in offsets],
-                              [controllers[c][1] for c in todo for _ in offsets],
-                              encoder_offsets=[o for _ in todo for o in offsets],
-                              initial_states=[state[c * len(offsets) + j] for c in todo for j in range(len(offsets))]
-                              ) if todo else []
+        out[h] = run(motion, todo, [state[c * len(offsets) + j] for c in todo for j in range(len(offsets))])
     return out
 
 

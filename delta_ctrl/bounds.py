@@ -1653,9 +1653,7 @@ def _merged_oracle(oracle: ca.Function) -> ca.Function:
     """:func:`_oracle` with the common subexpressions of its objective merged (``casadi.cse``), as ``nlpsol``
     takes it (the constraints as they are: merging them with the objective would change the order in
     which the derivatives add up, so their last bits)."""
-    args = [ca.SX.sym(oracle.name_in(i), oracle.sparsity_in(i)) for i in range(oracle.n_in())]
-    f, g = oracle.call(args)
-    return ca.Function(oracle.name(), args, [ca.cse(f), g], oracle.name_in(), oracle.name_out())
+    return merge_subexpressions(oracle, outputs=(0,))
 
 
 #: What, besides the oracle and the options, makes the C of a compiled refinement NLP (part of its cache key).

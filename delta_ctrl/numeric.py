@@ -19,7 +19,7 @@ import threading
 import warnings
 import weakref
 from collections import OrderedDict
-from collections.abc import Callable, Hashable, Iterator, Mapping
+from collections.abc import Callable, Hashable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Generic, TypeVar
 
@@ -513,8 +513,8 @@ def _load(library: Callable[[], Path | None], name: str, loader: Callable[[Path]
     return None
 
 
-def merge_subexpressions(fn: ca.Function) -> ca.Function:
-    """``fn`` with the common subexpressions of all its outputs computed once (``casadi.cse``).
+def merge_subexpressions(fn: ca.Function, outputs: Sequence[int] | None = None) -> ca.Function:
+    """``fn`` with the common subexpressions of its outputs computed once (``casadi.cse``).
 
     The same inputs, outputs and names; each output is the same sequence of IEEE
     operations (merging equal subexpressions changes no value).
@@ -523,6 +523,8 @@ def merge_subexpressions(fn: ca.Function) -> ca.Function:
     ----------
     fn : casadi.Function
         An SX Function.
+    outputs : sequence of int, optional
+        The outputs merged (together); the others are left as they are. Default: all.
 
     Returns
     -------
@@ -530,7 +532,11 @@ def merge_subexpressions(fn: ca.Function) -> ca.Function:
         The merged Function.
     """
     args = [ca.SX.sym(fn.name_in(i), fn.sparsity_in(i)) for i in range(fn.n_in())]
-    return ca.Function(fn.name(), args, ca.cse(fn.call(args)), fn.name_in(), fn.name_out())
+    outs = list(fn.call(args))
+    which = range(len(outs)) if outputs is None else list(outputs)
+    for i, merged in zip(which, ca.cse([outs[i] for i in which])):
+        outs[i] = merged
+    return ca.Function(fn.name(), args, outs, fn.name_in(), fn.name_out())
 
 
 def compile_functions(
